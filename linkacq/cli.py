@@ -1,0 +1,183 @@
+"""The ``linkacq`` command line.
+
+Every scenario flag is generated from the parameter declarations in
+:mod:`linkacq.scenario`; each sub-command lives in its own module under
+:mod:`linkacq.commands` and registers itself through ``register(subparsers)``.
+
+Precedence of scenario values: defaults < ``--preset`` < ``--scenario FILE`` < explicit flags.
+Errors print one line on stderr (``linkacq: error: ...``) and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+import param
+
+from .scenario import Choice, Count, Quantity, Scenario, ScenarioError, parameter_names
+
+__all__ = ["CLIError", "add_scenario_arguments", "emit", "main", "scenario_from_args"]
+
+#: Sub-command modules, in the order they appear in ``linkacq --help``.
+COMMAND_MODULES = ["analytic", "mc", "sweep", "figures", "serve"]
+
+
+class CLIError(Exception):
+    """A user error on the command line: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        raise CLIError(f"{self.prog}: {message}")
+
+
+def _float_or_none(text: str):
+    if text.strip().lower() in ("", "none", "auto"):
+        return None
+    return float(text)
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence[str] = ()) -> None:
+    """Add ``--preset``, ``--scenario``, ``--psd-file`` and one flag per scenario parameter."""
+    g = parser.add_argument_group("scenario (units as in CONVENTIONS.md)")
+    g.add_argument("--preset", help="start from a preset: " + ", ".join(_preset_names()))
+    g.add_argument("--scenario", metavar="FILE",
+                   help="JSON file of scenario parameters (diff from defaults, as exported by "
+                        "the dashboard); flags override it")
+    g.add_argument("--psd-file", metavar="CSV",
+                   help="tabulated jitter PSD: CSV of f [Hz], PSD [µrad²/Hz] (sets --psd table)")
+    for name in parameter_names():
+        p = Scenario.param[name]
+        flag = getattr(p, "cli", None)
+        if not flag or name in exclude:
+            continue
+        unit = getattr(p, "unit", "")
+        doc = (p.doc or "").split(". ")[0]
+        if isinstance(p, Choice):
+            kind = int if all(isinstance(o, int) for o in p.objects) else str
+            g.add_argument(flag, dest=name, type=kind, choices=p.objects, default=None,
+                           help=f"{doc} (default {p.default})")
+        elif isinstance(p, Count):
+            g.add_argument(flag, dest=name, type=int, default=None,
+                           help=f"{doc} (default {p.default})")
+        elif isinstance(p, Quantity):
+            g.add_argument(flag, dest=name, type=_float_or_none, default=None, metavar=unit or "X",
+                           help=f"{doc} [{unit}] (default {p.default})" if unit else doc)
+
+
+def _preset_names():
+    from .scenario import PRESETS
+
+    return list(PRESETS)
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The scenario the flags describe (validated; raises ScenarioError)."""
+    from . import spectra
+    from .scenario import PRESETS, _preset_key
+
+    values: dict[str, Any] = {}
+    if getattr(args, "preset", None):
+        values.update(PRESETS[_preset_key(args.preset)])
+    if getattr(args, "scenario", None):
+        try:
+            with open(args.scenario, encoding="utf-8") as fh:
+                text = fh.read()
+        except OSError as exc:
+            raise CLIError(f"--scenario {args.scenario}: cannot read ({exc.strerror})") from None
+        spec = Scenario.from_spec(text).to_spec()  # validates on its own first
+        raw = json.loads(text)
+        if "preset" in raw:
+            values = dict(PRESETS[_preset_key(raw["preset"])])
+        values.update(spec)
+    if getattr(args, "psd_file", None):
+        try:
+            table = spectra.load_psd_csv(args.psd_file, sided="one")  # validates the file
+        except OSError as exc:
+            raise CLIError(f"--psd-file {args.psd_file}: cannot read ({exc.strerror})") from None
+        except ValueError as exc:
+            raise CLIError(f"--psd-file {args.psd_file}: {exc}") from None
+        values["psd_shape"] = "table"
+        # the table keeps the file's values; the scenario's `sided` says how to read them
+        values["psd_table"] = [[float(f), float(p)] for f, p in zip(table.f, table.psd_table)]
+    for name in parameter_names():
+        v = getattr(args, name, None)
+        if v is not None:
+            values[name] = v
+    return Scenario(**values)
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def emit(result: dict, args: argparse.Namespace, text: str | None = None) -> None:
+    """Print `result` as one JSON object (``--json``) or as readable text."""
+    if getattr(args, "json", False):
+        json.dump(_jsonable(result), sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        if text is None:
+            text = "\n".join(f"{k:>24s}: {_human(v)}" for k, v in result.items())
+        print(text)
+
+
+def _human(v):
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return ", ".join(_human(x) for x in v)
+    return str(v)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="linkacq",
+                     description="Acquisition failure probability of scanned optical links "
+                                 "(Hechenblaikner, Appl. Opt. 2022).")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for mod_name in COMMAND_MODULES:
+        module = importlib.import_module(f"{__package__}.commands.{mod_name}")
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
+        return int(args.func(args) or 0)
+    except CLIError as exc:
+        print(f"linkacq: error: {exc}", file=sys.stderr)
+        return 2
+    except ScenarioError as exc:
+        print(f"linkacq: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("linkacq: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Sub-commands of the ``linkacq`` CLI, one module each (see linkacq.cli)."""

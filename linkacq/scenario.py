@@ -1,0 +1,485 @@
+"""The acquisition scenario: one declaration of every parameter.
+
+Each parameter is declared exactly once, here, with its unit, symbol, bounds, documentation
+and command-line flag.  Validation, the CLI, the dashboard widgets and the JSON / share-link
+form are all generated from these declarations.
+
+Units follow ``CONVENTIONS.md``: angles in µrad, time in s, frequency in Hz, scan speed in
+µrad/s, PSD in µrad²/Hz, LSD in µrad/√Hz.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import param
+
+from . import spectra
+
+__all__ = [
+    "PRESETS",
+    "Quantity",
+    "Scenario",
+    "ScenarioError",
+    "describe_parameter",
+    "preset",
+]
+
+#: Fraction of the target distribution that the default scan extent holds (CONVENTIONS.md).
+SCAN_COVERAGE = 1.0 - 1e-6
+
+
+class ScenarioError(ValueError):
+    """A parameter value, or a combination of values, that linkacq refuses."""
+
+
+def _fmt(x: Any) -> str:
+    if isinstance(x, float):
+        return f"{x:.6g}"
+    return repr(x) if isinstance(x, str) else str(x)
+
+
+def _range_text(bounds, inclusive, unit: str) -> str:
+    lo, hi = bounds
+    u = f" {unit}" if unit else ""
+    parts = []
+    if lo is not None:
+        parts.append((">= " if inclusive[0] else "> ") + _fmt(lo) + u)
+    if hi is not None:
+        parts.append(("<= " if inclusive[1] else "< ") + _fmt(hi) + u)
+    return " and ".join(parts) if parts else "any value"
+
+
+class Quantity(param.Number):
+    """A number with a physical unit, a paper symbol and a CLI flag.
+
+    Out-of-range values raise :class:`ScenarioError` naming the parameter, the value, the
+    unit and the allowed range.
+    """
+
+    __slots__ = ["unit", "symbol", "cli", "log_scale"]
+
+    _slot_defaults = dict(param.Number._slot_defaults, unit="", symbol="", cli=None,
+                          log_scale=False)
+
+    def __init__(self, default=param.Undefined, *, unit=param.Undefined, symbol=param.Undefined,
+                 cli=param.Undefined, log_scale=param.Undefined, **params):
+        super().__init__(default=default, **params)
+        self.unit = unit
+        self.symbol = symbol
+        self.cli = cli
+        self.log_scale = log_scale
+
+    def _validate_value(self, val, allow_None):
+        if val is None and allow_None:
+            return
+        if isinstance(val, bool) or not isinstance(val, (int, float)):
+            raise ScenarioError(f"{_name(self)} = {val!r} is not a number ({self.unit or 'dimensionless'})")
+        if not math.isfinite(val):
+            raise ScenarioError(f"{_name(self)} = {val} {self.unit}: must be a finite number")
+
+    def _validate_bounds(self, val, bounds, inclusive_bounds):
+        if bounds is None or val is None:
+            return
+        lo, hi = bounds
+        lo_ok = lo is None or (val >= lo if inclusive_bounds[0] else val > lo)
+        hi_ok = hi is None or (val <= hi if inclusive_bounds[1] else val < hi)
+        if not (lo_ok and hi_ok):
+            raise ScenarioError(
+                f"{_name(self)} = {_fmt(val)} {self.unit} is out of range: allowed "
+                f"{_range_text(bounds, inclusive_bounds, self.unit)}")
+
+
+class Count(param.Integer):
+    """An integer parameter with a CLI flag and readable range errors."""
+
+    __slots__ = ["unit", "symbol", "cli"]
+    _slot_defaults = dict(param.Integer._slot_defaults, unit="", symbol="", cli=None)
+
+    def __init__(self, default=param.Undefined, *, symbol=param.Undefined, cli=param.Undefined,
+                 **params):
+        super().__init__(default=default, **params)
+        self.unit = ""
+        self.symbol = symbol
+        self.cli = cli
+
+    def _validate_value(self, val, allow_None):
+        if val is None and allow_None:
+            return
+        if isinstance(val, bool) or not isinstance(val, int):
+            raise ScenarioError(f"{_name(self)} = {val!r} is not an integer")
+
+    def _validate_bounds(self, val, bounds, inclusive_bounds):
+        if bounds is None or val is None:
+            return
+        lo, hi = bounds
+        if (lo is not None and val < lo) or (hi is not None and val > hi):
+            raise ScenarioError(
+                f"{_name(self)} = {val} is out of range: allowed {_range_text(bounds, (True, True), '')}")
+
+
+class Choice(param.Selector):
+    """A selector with a CLI flag and readable errors."""
+
+    __slots__ = ["unit", "symbol", "cli"]
+    _slot_defaults = dict(param.Selector._slot_defaults, unit="", symbol="", cli=None)
+
+    def __init__(self, *, objects, default, symbol=param.Undefined, cli=param.Undefined, **params):
+        super().__init__(objects=objects, default=default, **params)
+        self.unit = ""
+        self.symbol = symbol
+        self.cli = cli
+
+    def _validate(self, val):
+        if val not in self.objects:
+            raise ScenarioError(
+                f"{_name(self)} = {val!r} is not allowed: choose one of "
+                + ", ".join(repr(o) for o in self.objects))
+
+
+def _name(p) -> str:
+    sym = getattr(p, "symbol", "")
+    return f"{p.name} ({sym})" if sym else str(p.name)
+
+
+class Scenario(param.Parameterized):
+    """An acquisition scenario: scan geometry, detection, jitter and drift.
+
+    Defaults are the seed paper's mission M1 (Table 1) with band-limited white jitter of
+    two-sided LSD 124 µrad/√Hz up to 50 mHz (Sec. 5.2/5.3).
+    """
+
+    # --- scan and detection geometry (Table 1) -------------------------------------------
+    detection_radius = Quantity(135.0, bounds=(1e-3, 1e6), softbounds=(1.0, 1000.0), unit="µrad",
+                                symbol="R_d", cli="--rd", label="Detection radius R_d",
+                                doc="Radius of detection R_d: largest lateral distance from a straight "
+                                    "track at which the detector collects the critical energy within "
+                                    "one integration window starting at closest approach (Sec. 2).")
+    track_pitch = Quantity(203.0, bounds=(1e-3, 1e6), softbounds=(1.0, 2000.0), unit="µrad",
+                           symbol="D_t", cli="--dt", label="Track pitch D_t",
+                           doc="Radial distance between successive tracks of the Archimedean spiral.")
+    scan_speed = Quantity(67.5, bounds=(1e-6, 1e9), softbounds=(1.0, 1e5), unit="µrad/s",
+                          symbol="γ", cli="--gamma", log_scale=True, label="Scan speed γ",
+                          doc="Angular speed of the beam along the spiral track.")
+    integration_time = Quantity(1.0, bounds=(1e-9, 1e5), softbounds=(1e-6, 10.0), unit="s",
+                                symbol="T_int", cli="--t-int", log_scale=True,
+                                label="Integration time T_int",
+                                doc="Detector integration time (length of one integration window).")
+    sigma_uc = Quantity(872.0, bounds=(1e-3, 1e7), softbounds=(10.0, 5000.0), unit="µrad",
+                        symbol="σ_uc", cli="--sigma-uc", label="Target uncertainty σ_uc",
+                        doc="Per-axis standard deviation of the 2-D Gaussian target position.")
+    beam_waist = Quantity(None, allow_None=True, bounds=(1e-3, 1e6), softbounds=(1.0, 1000.0),
+                          unit="µrad", symbol="w", cli="--waist", label="Beam waist w",
+                          doc="Far-field Gaussian waist, I(d) = I0 exp(-2 d²/w²). Empty: w = R_d "
+                              "(the seed's convention).")
+    scan_radius = Quantity(None, allow_None=True, bounds=(1e-3, 1e8), unit="µrad", symbol="R_max",
+                           cli="--r-max", label="Scan extent R_max",
+                           doc="Radius at which the scan ends. Empty: the radius holding 1 − 1e-6 of "
+                               "the target distribution, σ_uc·sqrt(2 ln 1e6).")
+
+    # --- drift (Sec. 3.3, Eq. 7) ---------------------------------------------------------
+    drift_per_rev = Quantity(0.0, bounds=(-1e6, 1e6), softbounds=(-200.0, 200.0),
+                             unit="µrad/rev", symbol="d", cli="--drift-per-rev",
+                             label="Drift per revolution",
+                             doc="Radial beam drift per revolution at the drift radius R0; positive "
+                                 "= beam moving outwards (target inwards). Effective pitch "
+                                 "D_t' = D_t + d (Eq. 7).")
+    drift_radius = Quantity(None, allow_None=True, bounds=(1e-3, 1e8), unit="µrad", symbol="R_0",
+                            cli="--drift-radius", label="Drift reference radius R0",
+                            doc="Radius at which the drift per revolution is evaluated; the radial "
+                                "velocity is v_r = d·γ/(2π R0). Empty: R_max (worst case, outermost "
+                                "track).")
+    target_velocity_x = Quantity(0.0, bounds=(-1e6, 1e6), unit="µrad/s", symbol="v_x",
+                                 cli="--vx", label="Target velocity v_x",
+                                 doc="Constant target velocity in the uncertainty plane, x component "
+                                     "(Monte Carlo only; adds to the radial drift).")
+    target_velocity_y = Quantity(0.0, bounds=(-1e6, 1e6), unit="µrad/s", symbol="v_y",
+                                 cli="--vy", label="Target velocity v_y",
+                                 doc="Constant target velocity in the uncertainty plane, y component "
+                                     "(Monte Carlo only).")
+
+    # --- jitter spectrum (Sec. 4, 5) ------------------------------------------------------
+    psd_shape = Choice(objects=["blwgn", "lorentz", "powerlaw", "table", "none"], default="blwgn",
+                       cli="--psd", label="Jitter spectrum shape",
+                       doc="blwgn: flat up to f_cut; lorentz: 1/f² roll-off above f_r, "
+                           "S ∝ 1/(1+(f/f_r)²); powerlaw: S ∝ f^-α between f_low and f_high; "
+                           "table: tabulated (f, PSD); none: no jitter.")
+    level_kind = Choice(objects=["lsd", "rms"], default="lsd", cli="--level",
+                        label="Jitter level given as",
+                        doc="lsd: the spectral level `lsd` sets the power; rms: the per-axis RMS "
+                            "`rms` sets it (the shape is scaled).")
+    lsd = Quantity(124.0, bounds=(0.0, 1e7), softbounds=(0.0, 1000.0), unit="µrad/√Hz",
+                   symbol="A", cli="--lsd", label="Jitter LSD A",
+                   doc="Linear spectral density of the plateau (blwgn, lorentz) or at f_low "
+                       "(powerlaw), in the sidedness given by `sided`.")
+    rms = Quantity(40.0, bounds=(0.0, 1e7), softbounds=(0.0, 500.0), unit="µrad", symbol="σ",
+                   cli="--rms", label="Jitter RMS per axis σ",
+                   doc="Per-axis RMS of the jitter (used when level_kind = 'rms'). The 2-dof total "
+                       "RMS is √2 times larger.")
+    sided = Choice(objects=["two", "one"], default="two", cli="--sided",
+                   label="Sidedness of the level",
+                   doc="two: the level is a two-sided PSD per axis (the seed's convention, "
+                       "σ² = 2∫A² df); one: one-sided.")
+    f_cut = Quantity(0.05, bounds=(1e-9, 1e9), softbounds=(1e-3, 10.0), unit="Hz", symbol="f_cut",
+                     cli="--f-cut", log_scale=True, label="Cut-off frequency f_cut",
+                     doc="Upper cut-off of band-limited white Gaussian noise (blwgn).")
+    f_rolloff = Quantity(0.05, bounds=(1e-9, 1e9), softbounds=(1e-3, 100.0), unit="Hz",
+                         symbol="f_r", cli="--f-r", log_scale=True, label="Roll-off frequency f_r",
+                         doc="Roll-off frequency of the Lorentzian (lorentz) spectrum.")
+    powerlaw_exponent = Quantity(2.0, bounds=(-10.0, 10.0), unit="", symbol="α",
+                                 cli="--alpha", label="Power-law exponent α",
+                                 doc="S ∝ f^-α between f_low and f_high (powerlaw).")
+    f_low = Quantity(0.01, bounds=(1e-9, 1e9), unit="Hz", symbol="f_low", cli="--f-low",
+                     log_scale=True, label="Lower corner f_low",
+                     doc="Power law: flat below f_low.")
+    f_high = Quantity(1.0, bounds=(1e-9, 1e9), unit="Hz", symbol="f_high", cli="--f-high",
+                      log_scale=True, label="Upper corner f_high",
+                      doc="Power law: zero above f_high.")
+    psd_table = param.List(default=None, allow_None=True, label="Tabulated PSD",
+                           doc="[[f, PSD], ...] in Hz and µrad²/Hz (sidedness per `sided`), "
+                               "log–log interpolated (psd_shape = 'table').")
+    dof = Choice(objects=[1, 2], default=1, cli="--dof", label="Jitter degrees of freedom",
+                 doc="1: radial jitter only; 2: independent radial and tangential jitter with the "
+                     "same spectrum.")
+
+    # --- detection model (Sec. 5.1) -------------------------------------------------------
+    model = Choice(objects=["hsm", "lim", "nlpm"], default="nlpm", cli="--model",
+                   label="Detection model",
+                   doc="hsm: hard sphere (any instant within R_d); lim: linear integration "
+                       "(window-mean radial offset within R_d(n)); nlpm: non-linear physical "
+                       "(window energy ≥ E_crit).")
+    detection_mode = Choice(objects=["fixed_rd", "fixed_ecrit"], default="fixed_rd", cli="--mode",
+                            label="Detection threshold",
+                            doc="fixed_rd: R_d is given for T_int; fixed_ecrit: R_d is given for the "
+                                "reference integration time and E_crit is kept when T_int changes.")
+    reference_integration_time = Quantity(None, allow_None=True, bounds=(1e-9, 1e5), unit="s",
+                                          symbol="T_ref", cli="--t-ref", log_scale=True,
+                                          label="Reference T_int (fixed E_crit)",
+                                          doc="Integration time at which R_d defines E_crit "
+                                              "(fixed_ecrit mode). Empty: T_int.")
+
+    # --- analytic model and requirements ------------------------------------------------
+    analytic_tracks = Count(0, bounds=(0, 400), cli="--tracks", label="Tracks in the product",
+                            doc="Number 2N of tracks in the product of Eq. 5 (even); 0 = automatic "
+                                "(converged).")
+    target_p_fail = Quantity(0.0027, bounds=(1e-15, 0.5), unit="", symbol="P_req",
+                             cli="--target", log_scale=True, label="Required P_fail",
+                             doc="Required failure probability (default 0.27 % = 3σ).")
+
+    def __init__(self, **params):
+        unknown = sorted(set(params) - set(self.param))
+        if unknown:
+            raise ScenarioError(
+                f"unknown scenario parameter(s): {', '.join(unknown)}; known: "
+                + ", ".join(parameter_names()))
+        super().__init__(**params)
+        self.check()
+
+    # --- derived quantities -------------------------------------------------------------
+    @property
+    def waist(self) -> float:
+        """Beam waist w [µrad] (defaults to R_d)."""
+        return self.beam_waist if self.beam_waist is not None else self.detection_radius
+
+    @property
+    def r_max(self) -> float:
+        """Scan extent R_max [µrad]."""
+        if self.scan_radius is not None:
+            return self.scan_radius
+        return self.sigma_uc * math.sqrt(-2.0 * math.log(1.0 - SCAN_COVERAGE))
+
+    @property
+    def drift_reference_radius(self) -> float:
+        """R0 [µrad] at which drift_per_rev is defined."""
+        return self.drift_radius if self.drift_radius is not None else self.r_max
+
+    @property
+    def radial_velocity(self) -> float:
+        """Radial beam drift velocity v_r = d γ / (2π R0) [µrad/s], positive outwards (Eq. 7)."""
+        return self.drift_per_rev * self.scan_speed / (2.0 * math.pi * self.drift_reference_radius)
+
+    @property
+    def effective_pitch(self) -> float:
+        """D_t' = D_t + d [µrad] (Eq. 7)."""
+        return self.track_pitch + self.drift_per_rev
+
+    @property
+    def reference_time(self) -> float:
+        """Integration time at which `detection_radius` is defined [s]."""
+        if self.detection_mode == "fixed_ecrit" and self.reference_integration_time is not None:
+            return self.reference_integration_time
+        return self.integration_time
+
+    def spectrum(self) -> spectra.Spectrum | None:
+        """The per-axis jitter spectrum (one-sided internally), or None without jitter."""
+        if self.psd_shape == "none":
+            return None
+        if self.psd_shape == "blwgn":
+            s = spectra.BLWGN(lsd=self.lsd, f_cut=self.f_cut, sided=self.sided)
+        elif self.psd_shape == "lorentz":
+            s = spectra.Lorentzian(lsd=self.lsd, f_rolloff=self.f_rolloff, sided=self.sided)
+        elif self.psd_shape == "powerlaw":
+            s = spectra.PowerLaw(lsd=self.lsd, exponent=self.powerlaw_exponent, f_low=self.f_low,
+                                 f_high=self.f_high, sided=self.sided)
+        else:
+            f, p = zip(*self.psd_table)
+            s = spectra.TabulatedSpectrum(list(f), list(p), sided=self.sided)
+        if self.level_kind == "rms":
+            s = s.scaled_to_rms(self.rms)
+        return s
+
+    def jitter_rms(self) -> float:
+        """Per-axis RMS of the jitter over the whole spectrum [µrad]."""
+        s = self.spectrum()
+        return 0.0 if s is None else float(s.rms())
+
+    # --- consistency ----------------------------------------------------------------------
+    def check(self) -> "Scenario":
+        """Raise ScenarioError for inconsistent combinations of (individually valid) values."""
+        if self.analytic_tracks % 2:
+            raise ScenarioError(
+                f"analytic_tracks = {self.analytic_tracks} must be even (2N tracks, Eq. 5) or 0 "
+                "for automatic")
+        if self.effective_pitch <= 0:
+            raise ScenarioError(
+                f"drift_per_rev (d) = {_fmt(self.drift_per_rev)} µrad/rev makes the effective "
+                f"pitch D_t' = D_t + d = {_fmt(self.effective_pitch)} µrad non-positive: allowed "
+                f"> {_fmt(-self.track_pitch)} µrad/rev for D_t = {_fmt(self.track_pitch)} µrad")
+        if self.r_max <= self.track_pitch:
+            raise ScenarioError(
+                f"scan_radius (R_max) = {_fmt(self.r_max)} µrad must exceed the track pitch "
+                f"D_t = {_fmt(self.track_pitch)} µrad (at least one revolution)")
+        if self.psd_shape == "powerlaw" and not self.f_low < self.f_high:
+            raise ScenarioError(
+                f"f_low = {_fmt(self.f_low)} Hz must be below f_high = {_fmt(self.f_high)} Hz")
+        if self.psd_shape == "table":
+            if not self.psd_table:
+                raise ScenarioError("psd_shape = 'table' needs psd_table: [[f Hz, PSD µrad²/Hz], ...]")
+            rows = self.psd_table
+            if not all(isinstance(r, (list, tuple)) and len(r) == 2 for r in rows):
+                raise ScenarioError("psd_table must be a list of [f Hz, PSD µrad²/Hz] pairs")
+            try:
+                self.spectrum()
+            except ValueError as exc:
+                raise ScenarioError(f"psd_table: {exc}") from None
+        if self.level_kind == "rms" and self.psd_shape not in ("none",):
+            pass  # any shape can be scaled; a zero-power shape is refused by the spectrum itself
+        if self.detection_mode == "fixed_ecrit":
+            from . import analytic  # local import: analytic imports nothing from here at import time
+
+            rd = analytic.detection_radius_at_fixed_energy(
+                self.detection_radius, self.waist, self.scan_speed, self.reference_time,
+                self.integration_time)
+            if not rd > 0:
+                raise ScenarioError(
+                    f"integration_time (T_int) = {_fmt(self.integration_time)} s is too short at "
+                    f"fixed E_crit: the energy collected even on the track stays below E_crit set "
+                    f"by R_d = {_fmt(self.detection_radius)} µrad at T_ref = "
+                    f"{_fmt(self.reference_time)} s")
+        return self
+
+    # --- serialisation -------------------------------------------------------------------
+    def to_spec(self) -> dict:
+        """Parameters that differ from the defaults, as a JSON-ready dict."""
+        spec = {}
+        for name in parameter_names():
+            value = getattr(self, name)
+            if value != self.param[name].default:
+                spec[name] = value
+        return spec
+
+    @classmethod
+    def from_spec(cls, spec: dict | str) -> "Scenario":
+        """Build a scenario from a dict (or JSON text) of parameters that differ from defaults.
+
+        A key ``"preset"`` starts from that preset; the other keys override it.
+        """
+        if isinstance(spec, str):
+            try:
+                spec = json.loads(spec)
+            except json.JSONDecodeError as exc:
+                raise ScenarioError(f"scenario JSON is malformed: {exc}") from None
+        if not isinstance(spec, dict):
+            raise ScenarioError("a scenario spec must be a JSON object {name: value}")
+        spec = dict(spec)
+        base = {}
+        if "preset" in spec:
+            base = dict(PRESETS[_preset_key(spec.pop("preset"))])
+        base.update(spec)
+        return cls(**{k: _coerce(cls.param[k], v) if k in cls.param else v for k, v in base.items()})
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_spec(), sort_keys=True)
+
+    def replace(self, **changes) -> "Scenario":
+        """A new scenario with `changes` applied (validated)."""
+        values = {n: getattr(self, n) for n in parameter_names()}
+        values.update(changes)
+        return type(self)(**values)
+
+
+def _coerce(p, v):
+    """JSON gives ints for floats and lists for tuples; accept those."""
+    if isinstance(p, Quantity) and isinstance(v, int) and not isinstance(v, bool):
+        return float(v)
+    return v
+
+
+def parameter_names() -> list[str]:
+    """Names of the scenario's parameters, in declaration order."""
+    return [n for n in Scenario.param if n != "name"]
+
+
+def describe_parameter(name: str) -> dict:
+    """Unit, symbol, bounds, flag and doc of one parameter (for CLI help, UI tooltips, docs)."""
+    p = Scenario.param[name]
+    return {
+        "name": name,
+        "label": p.label,
+        "unit": getattr(p, "unit", ""),
+        "symbol": getattr(p, "symbol", ""),
+        "cli": getattr(p, "cli", None),
+        "bounds": getattr(p, "bounds", None),
+        "softbounds": getattr(p, "softbounds", None),
+        "objects": list(p.objects) if isinstance(p, param.Selector) else None,
+        "default": p.default,
+        "doc": p.doc,
+    }
+
+
+# --- presets -------------------------------------------------------------------------------
+M1 = dict(detection_radius=135.0, track_pitch=203.0, scan_speed=67.5, integration_time=1.0,
+          sigma_uc=872.0)
+M2 = dict(detection_radius=25.0, track_pitch=48.0, scan_speed=1.4e4, integration_time=40e-6,
+          sigma_uc=291.0)
+
+#: Table 1 missions and each configuration the seed simulates (Sec. 4.1, 5.2, 5.3, 5.4).
+PRESETS: dict[str, dict] = {
+    "M1": dict(M1),
+    "M2": dict(M2, psd_shape="lorentz", lsd=math.sqrt(160.0), f_rolloff=1.0, model="hsm"),
+    "fig2": dict(M1, track_pitch=0.8 * 135.0, psd_shape="blwgn", level_kind="rms", rms=40.0,
+                 model="lim"),
+    "sec5.2-blwgn": dict(M1, psd_shape="blwgn", f_cut=0.05, level_kind="rms", rms=40.0,
+                         model="lim"),
+    "sec5.2-lorentz": dict(M1, track_pitch=1.5 * 135.0, psd_shape="lorentz", f_rolloff=0.05,
+                           level_kind="rms", rms=40.0, model="nlpm"),
+    "sec5.3": dict(M1, psd_shape="blwgn", lsd=124.0, f_cut=0.25, model="nlpm"),
+    "sec5.4-150": dict(M1, psd_shape="blwgn", lsd=150.0, f_cut=0.8, model="nlpm", dof=2),
+    "sec5.4-300": dict(M1, psd_shape="blwgn", lsd=300.0, f_cut=0.4, model="nlpm", dof=1),
+}
+
+
+def _preset_key(name: str) -> str:
+    for key in PRESETS:
+        if key.lower() == str(name).lower():
+            return key
+    raise ScenarioError(f"preset = {name!r} is unknown: choose one of {', '.join(PRESETS)}")
+
+
+def preset(name: str, **overrides) -> Scenario:
+    """A preset scenario (case-insensitive name), with optional overrides."""
+    values = dict(PRESETS[_preset_key(name)])
+    values.update(overrides)
+    return Scenario(**values)
