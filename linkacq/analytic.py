@@ -929,11 +929,11 @@ def n_windows_in_passage(detection_radius, scan_speed, integration_time):
     """Number of windows during a passage, ``2 J`` with ``J = max(1, round(T_pass/(2 T_int)))``.
 
     The same J as the LIM of CONVENTIONS.md (J windows on each side of closest approach);
-    ``round`` is half-up (``floor(x + 0.5)``).  M1 (T_pass = 4 s): 4 windows at T_int = 1 s,
-    2 at 2 s.
+    ``round`` is Python's (half to even), exactly as :mod:`linkacq.montecarlo` computes it,
+    so both always agree.  M1 (T_pass = 4 s): 4 windows at T_int = 1 s, 2 at 2 s.
     """
     ratio = float(passage_time(detection_radius, scan_speed)) / (2.0 * float(integration_time))
-    return 2 * max(1, int(math.floor(ratio + 0.5)))
+    return 2 * max(1, int(round(ratio)))
 
 
 def window_product_p_fail(sigma, detection_radius, pitch, scan_speed, integration_time,
