@@ -1,0 +1,903 @@
+"""Monte Carlo engine: P_fail of a scenario by simulating only the passages near the target.
+
+A trial draws the target position (2-D Gaussian, σ_uc per axis) and, for the NLPM, one random
+phase of the integration-window lattice.  Instead of propagating the beam over the whole scan
+(cost ∝ scan length, see :mod:`linkacq.reference`), the engine simulates a fixed number K of
+*tracks* around the target:
+
+1. Passages: the nominal beam angle equals the target's polar angle φ at θ_k = φ + 2πk
+   (with drift, iterated on the target's position at the passage time).  The K tracks are
+   centred on the nearest one; tracks before the scan start or after its end are masked.
+2. Relevance: a track matters only if the beam can come within the model's reach d of the
+   target: d = R_d (HSM), R_d(1) (LIM), d* = w sqrt(ln(T_int/E_crit)/2) (NLPM).  With jitter
+   bounded by ``TAIL_SIGMA`` = z per-axis RMS σ, the nominal beam must be within
+   D = d + z σ of the target; for 1-dof jitter the beam also stays on the ray of its polar
+   angle, so r_t |sin(θ − φ)| <= d.  Each track contributes the exact arc (in θ) where both
+   hold, converted to a time block.  Neglected excursions change P_fail by at most about
+   K · 2Φ(−z) per trial (reported as ``tail_bound``).
+3. Sampling: the blocks of a trial are laid out in time order without overlap and the jitter
+   is drawn at *all* block times of the trial in one call to
+   :meth:`linkacq.noise.JitterSampler.sample`, so correlations between tracks (Sec. 4.1) and
+   within a passage (Sec. 4.2) are exact.  LIM window means come jointly for all windows of
+   all tracks from :func:`linkacq.noise.sample_window_means`.
+4. Detection on the samples with :mod:`linkacq.detection`.
+
+Trials with similar block lengths are grouped ("buckets") so arrays stay rectangular; cost per
+trial does not grow with the scan length.
+
+Reproducibility (CONVENTIONS.md): trials are drawn in blocks of ``BLOCK_TRIALS``; block b uses
+``np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(b,)))``; integer counts are
+summed in block order, so (scenario, trials, seed) gives identical counts for any executor or
+number of workers.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import functools
+import json
+import math
+import multiprocessing
+import os
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Iterator
+
+import numpy as np
+
+from . import detection
+from .scan import Spiral, arc_length, theta_at_arc_length
+
+__all__ = [
+    "BLOCK_TRIALS",
+    "HIST_BINS",
+    "RAW_TIMES_MAX_TRIALS",
+    "TAIL_SIGMA",
+    "BlockCounts",
+    "FuturesExecutor",
+    "MCResult",
+    "ProcessExecutor",
+    "SerialExecutor",
+    "run",
+    "simulate_block",
+    "wilson_interval",
+]
+
+#: Trials per block: the unit of seeding and of work shipped to a worker (part of the
+#: reproducibility contract: changing it changes the random streams).
+BLOCK_TRIALS = 1000
+#: Jitter excursions beyond TAIL_SIGMA per-axis RMS are neglected when selecting tracks and
+#: time blocks; the neglected probability is at most about K · 2Φ(−z) per trial.
+TAIL_SIGMA = 6.0
+#: Bins of the detection-time histogram over [0, t_end].
+HIST_BINS = 100
+#: Raw detection times are kept only up to this many trials.
+RAW_TIMES_MAX_TRIALS = 100_000
+#: Relative RMS error tolerated when the jitter between two samples is linearly interpolated,
+#: as a fraction of R_d (HSM) or of the waist (NLPM); sets the sample step (see `_jitter_step`).
+INTERP_TOL = 0.03
+#: Largest beam motion per sample, as a fraction of R_d (HSM: nominal motion only, the
+#: segment minimum is exact for it) or of w (NLPM: nominal motion + RMS jitter increment).
+MOTION_TOL = 0.25
+#: Fewest Simpson intervals per NLPM window.
+MIN_STEPS_PER_WINDOW = 4
+#: Growth factor of the bucket size ladder (block lengths are rounded up to it).
+_BUCKET_RATIO = 2.0 ** (1.0 / 3.0)
+_Z95 = 1.959963984540054
+
+
+# ---------------------------------------------------------------------------------------------
+# results
+# ---------------------------------------------------------------------------------------------
+def wilson_interval(k: int, n: int, z: float = _Z95) -> tuple[float, float]:
+    """Wilson score interval for k successes in n trials (95 % by default); (nan, nan) if n = 0."""
+    if n <= 0:
+        return (math.nan, math.nan)
+    p = k / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@dataclass
+class BlockCounts:
+    """Integer counts (and detection-time statistics) of one block of trials."""
+
+    block_index: int
+    trials: int
+    failures: int
+    outside_scan: int
+    detected: int
+    time_sum: float
+    time_hist: np.ndarray
+    times: np.ndarray  # detection times of the detected trials, in trial order
+
+
+@dataclass
+class MCResult:
+    """Outcome of a Monte Carlo run.
+
+    ``p_fail = failures / (trials − outside_scan)``: targets outside the scan are counted apart
+    and never mixed into the jitter failure probability.  ``ci95`` is the Wilson 95 % interval.
+    Detection times [s] are summarised in bounded memory: count, mean, a histogram with
+    ``HIST_BINS`` bins over [0, t_end] and, up to ``RAW_TIMES_MAX_TRIALS`` trials, the raw times.
+    """
+
+    trials: int
+    failures: int
+    outside_scan: int
+    detected: int
+    seed: int
+    scenario: dict
+    model: str
+    elapsed_s: float = 0.0
+    cancelled: bool = False
+    requested_trials: int = 0
+    block_trials: int = BLOCK_TRIALS
+    tail_bound: float = 0.0
+    detection_time_sum: float = 0.0
+    detection_time_bins: np.ndarray = field(default_factory=lambda: np.zeros(HIST_BINS + 1))
+    detection_time_hist: np.ndarray = field(default_factory=lambda: np.zeros(HIST_BINS, np.int64))
+    detection_times: np.ndarray | None = None
+
+    @property
+    def inside(self) -> int:
+        """Trials whose target lies inside the scan."""
+        return self.trials - self.outside_scan
+
+    @property
+    def p_fail(self) -> float:
+        return self.failures / self.inside if self.inside > 0 else math.nan
+
+    @property
+    def ci95(self) -> tuple[float, float]:
+        return wilson_interval(self.failures, self.inside)
+
+    @property
+    def p_outside(self) -> float:
+        """Fraction of trials whose target is outside the scan (R > R_max)."""
+        return self.outside_scan / self.trials if self.trials else math.nan
+
+    @property
+    def detection_time_count(self) -> int:
+        return self.detected
+
+    @property
+    def detection_time_mean(self) -> float:
+        return self.detection_time_sum / self.detected if self.detected else math.nan
+
+    def _add(self, c: BlockCounts, keep_times: bool) -> None:
+        self.trials += c.trials
+        self.failures += c.failures
+        self.outside_scan += c.outside_scan
+        self.detected += c.detected
+        self.detection_time_sum += c.time_sum
+        self.detection_time_hist = self.detection_time_hist + c.time_hist
+        if keep_times:
+            self.detection_times = np.concatenate([self.detection_times, c.times])
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (finite floats, lists)."""
+        lo, hi = self.ci95
+
+        def fin(x):
+            return float(x) if math.isfinite(x) else None
+
+        d = {
+            "trials": self.trials,
+            "failures": self.failures,
+            "p_fail": fin(self.p_fail),
+            "ci95": [fin(lo), fin(hi)],
+            "outside_scan": self.outside_scan,
+            "detected": self.detected,
+            "seed": self.seed,
+            "model": self.model,
+            "elapsed_s": self.elapsed_s,
+            "cancelled": self.cancelled,
+            "requested_trials": self.requested_trials,
+            "block_trials": self.block_trials,
+            "tail_bound": self.tail_bound,
+            "scenario": self.scenario,
+            "detection_time": {
+                "count": self.detected,
+                "mean_s": fin(self.detection_time_mean),
+                "bin_edges_s": [float(x) for x in self.detection_time_bins],
+                "histogram": [int(x) for x in self.detection_time_hist],
+            },
+        }
+        if self.detection_times is not None:
+            d["detection_time"]["times_s"] = [float(x) for x in self.detection_times]
+        return d
+
+
+# ---------------------------------------------------------------------------------------------
+# per-scenario plan (cached per process)
+# ---------------------------------------------------------------------------------------------
+def _jitter_step(spectrum, length: float) -> float:
+    """Largest step whose linear-interpolation error of the jitter has RMS <= INTERP_TOL·length.
+
+    Midpoint error of linear interpolation, e = x(t + h/2) − (x(t) + x(t + h))/2, has variance
+    1.5 C(0) + 0.5 C(h) − 2 C(h/2) for autocovariance C.
+    """
+    if spectrum is None:
+        return math.inf
+    c0 = float(spectrum.autocovariance(0.0))
+    target = (INTERP_TOL * length) ** 2
+    if c0 <= target / 4.0:
+        return math.inf
+
+    def err(h):
+        return 1.5 * c0 + 0.5 * float(spectrum.autocovariance(h)) - 2.0 * float(spectrum.autocovariance(h / 2))
+
+    f99 = spectrum.bandwidth(0.99)
+    hi = 1.0 / f99
+    while err(hi) < target and hi < 1e12:
+        hi *= 2.0
+    lo = hi / 2.0
+    while err(lo) >= target and lo > 1e-15:
+        lo /= 2.0
+    for _ in range(40):  # geometric bisection
+        mid = math.sqrt(lo * hi)
+        if err(mid) < target:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def _motion_step(spectrum, dof: int, speed: float, length: float) -> float:
+    """Largest step over which the beam moves at most MOTION_TOL·length (RMS jitter increment).
+
+    Nominal motion γ h plus the RMS jitter increment sqrt(dof · 2 (C(0) − C(h))) — defined for
+    rough (e.g. Lorentzian) as well as smooth jitter.
+    """
+    limit = MOTION_TOL * length
+    if spectrum is None:
+        return limit / speed
+    c0 = float(spectrum.autocovariance(0.0))
+
+    def move(h):
+        return speed * h + math.sqrt(max(dof * 2.0 * (c0 - float(spectrum.autocovariance(h))), 0.0))
+
+    hi = limit / speed
+    if move(hi) <= limit:
+        return hi
+    lo = hi
+    while move(lo) > limit and lo > 1e-15 * hi:
+        lo /= 2.0
+    for _ in range(40):
+        mid = math.sqrt(lo * hi)
+        if move(mid) <= limit:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def _ladder(n):
+    """Round block sizes up to a geometric ladder (ratio 2^(1/3)) to group similar trials."""
+    n = np.maximum(np.asarray(n, dtype=np.int64), 1)
+    e = np.ceil(np.log(n) / math.log(_BUCKET_RATIO) - 1e-9)
+    v = np.ceil(_BUCKET_RATIO ** e).astype(np.int64)
+    return np.maximum(v, n)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    scenario: Any
+    spiral: Spiral
+    thresholds: detection.Thresholds
+    spectrum: Any
+    sigma: float  # per-axis jitter RMS [µrad]
+    dof: int
+    model: str
+    reach: float  # model reach d [µrad]
+    disk: float  # D = d + z σ + margin [µrad]
+    ray: float  # ray criterion distance [µrad]
+    n_tracks: int
+    velocity: tuple[float, float]
+    radial_velocity: float
+    dt: float  # HSM sample step [s]
+    steps_per_window: int  # NLPM Simpson intervals per window
+    lim_side: int  # J
+    lim_radii: np.ndarray  # R_d(n) of the 2J LIM windows
+    t_end: float
+
+    @property
+    def moving(self) -> bool:
+        return self.velocity != (0.0, 0.0) or self.radial_velocity != 0.0
+
+    @property
+    def tail_bound(self) -> float:
+        from scipy.special import ndtr
+
+        if self.sigma == 0:
+            return 0.0
+        return float(self.n_tracks * 2.0 * ndtr(-TAIL_SIGMA))
+
+    @functools.cached_property
+    def sampler(self):
+        from . import noise
+
+        return None if self.spectrum is None else noise.JitterSampler(self.spectrum)
+
+
+def _scenario_of(scenario):
+    from .scenario import Scenario
+
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, (dict, str)):
+        return Scenario.from_spec(scenario)
+    raise TypeError(f"scenario must be a Scenario or its spec dict, got {type(scenario).__name__}")
+
+
+@functools.lru_cache(maxsize=16)
+def _plan_cached(spec_json: str) -> _Plan:
+    return _build_plan(_scenario_of(json.loads(spec_json)))
+
+
+def _plan(scenario) -> _Plan:
+    sc = _scenario_of(scenario)
+    return _plan_cached(json.dumps(sc.to_spec(), sort_keys=True))
+
+
+def _build_plan(sc) -> _Plan:
+    spiral = Spiral.from_scenario(sc)
+    thr = detection.detection_thresholds(sc)
+    spectrum = sc.spectrum()
+    sigma = 0.0 if spectrum is None else float(spectrum.rms())
+    if sigma == 0.0:
+        spectrum = None
+    model, dof = sc.model, int(sc.dof)
+    gamma, t_int = sc.scan_speed, sc.integration_time
+
+    lim_side = max(1, int(round((2.0 * thr.detection_radius / gamma) / (2.0 * t_int))))
+    lim_radii = thr.window_radius(detection.lim_window_orders(lim_side))
+    if model == "hsm":
+        reach = thr.detection_radius
+    elif model == "lim":
+        reach = float(lim_radii.max())
+    else:
+        reach = thr.nlpm_reach
+    zs = TAIL_SIGMA * sigma
+    vx, vy = float(sc.target_velocity_x), float(sc.target_velocity_y)
+    v_r = float(sc.radial_velocity)
+    speed = math.hypot(vx, vy) + abs(v_r)
+    base = reach + zs
+    margin = speed * 4.0 * math.pi * (base + sc.track_pitch) / gamma
+    disk = base + margin
+    ray = reach + margin + (zs if dof == 2 else 0.0)
+    spacing = sc.track_pitch - speed * 2.0 * math.pi * (spiral.r_max + disk) / gamma
+    if spacing < 0.1 * sc.track_pitch:
+        from .scenario import ScenarioError
+
+        raise ScenarioError(
+            f"target drift of {speed:.4g} µrad/s moves the target by more than 0.9 track pitch "
+            f"per revolution at R_max: the Monte Carlo passage model does not apply")
+    half = int(math.ceil((disk + 0.5 * sc.track_pitch) / spacing)) + 1
+    n_tracks = 2 * half + 1
+
+    rd = thr.detection_radius
+    dt = min(_jitter_step(spectrum, rd), MOTION_TOL * rd / gamma)
+    step = min(_jitter_step(spectrum, thr.waist), _motion_step(spectrum, dof, gamma, thr.waist))
+    m = max(MIN_STEPS_PER_WINDOW, int(math.ceil(t_int / step)))
+    m += m % 2
+    return _Plan(scenario=sc, spiral=spiral, thresholds=thr, spectrum=spectrum, sigma=sigma,
+                 dof=dof, model=model, reach=float(reach), disk=float(disk), ray=float(ray),
+                 n_tracks=n_tracks, velocity=(vx, vy), radial_velocity=v_r, dt=float(dt),
+                 steps_per_window=m, lim_side=lim_side, lim_radii=np.asarray(lim_radii, float),
+                 t_end=spiral.t_end)
+
+
+# ---------------------------------------------------------------------------------------------
+# geometry of the passages
+# ---------------------------------------------------------------------------------------------
+def _wrap(x):
+    return (x + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _target_velocity(plan: _Plan, p0):
+    """Per-trial target velocity (v_x, v_y) − v_r ê_r(φ0) [µrad/s], shape (B, 2)."""
+    v = np.broadcast_to(np.asarray(plan.velocity, float), p0.shape).copy()
+    if plan.radial_velocity:
+        r = np.hypot(p0[:, 0], p0[:, 1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            er = np.where(r[:, None] > 0, p0 / r[:, None], 0.0)
+        v -= plan.radial_velocity * er
+    return v
+
+
+def _passages(plan: _Plan, p0, vel):
+    """Passage angles θ_k (B, K) and target position there for the K tracks around the target."""
+    sp = plan.spiral
+    two_pi = 2.0 * math.pi
+    phi0 = np.mod(np.arctan2(p0[:, 1], p0[:, 0]), two_pi)
+    r0 = np.hypot(p0[:, 0], p0[:, 1])
+    k0 = np.round((r0 - sp.a * phi0) / sp.pitch)
+    if plan.moving:
+        for _ in range(2):
+            th = phi0 + two_pi * k0
+            for _ in range(3):
+                t = sp.time_at(np.maximum(th, 0.0))
+                p = p0 + vel * t[:, None]
+                th = th + _wrap(np.arctan2(p[:, 1], p[:, 0]) - th)
+            k0 = k0 + np.round((np.hypot(p[:, 0], p[:, 1]) - sp.a * th) / sp.pitch)
+    half = plan.n_tracks // 2
+    k = k0[:, None] + np.arange(-half, half + 1)
+    theta = phi0[:, None] + two_pi * k
+    if plan.moving:
+        for _ in range(3):
+            t = sp.time_at(np.maximum(theta, 0.0))
+            px = p0[:, :1] + vel[:, :1] * t
+            py = p0[:, 1:] + vel[:, 1:] * t
+            theta = theta + _wrap(np.arctan2(py, px) - theta)
+        t = sp.time_at(np.maximum(theta, 0.0))
+        px = p0[:, :1] + vel[:, :1] * t
+        py = p0[:, 1:] + vel[:, 1:] * t
+        r_t = np.hypot(px, py)
+    else:
+        r_t = np.broadcast_to(r0[:, None], theta.shape)
+    return theta, r_t
+
+
+def _track_arcs(plan: _Plan, theta, r_t):
+    """θ-interval [lo, hi] of each track where the beam can reach the target, and validity."""
+    sp = plan.spiral
+    rho = sp.a * theta
+    dd = plan.disk + 0.5 * sp.pitch  # the spiral moves D_t/2 off a circle within ±π
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = (rho * rho + r_t * r_t - dd * dd) / (2.0 * rho * r_t)
+    delta = np.where(c <= -1.0, math.pi, np.arccos(np.clip(c, -1.0, 1.0)))
+    reach_disk = (c <= 1.0) | (r_t <= dd)
+    inner = rho <= 0.0
+    delta = np.where(inner, math.pi, delta)
+    reach_disk = np.where(inner, r_t <= dd, reach_disk)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = plan.ray / r_t
+    delta_ray = np.where(s >= 1.0, math.pi, np.arcsin(np.clip(s, 0.0, 1.0)))
+    # the ray set also contains the opposite side (δ ≈ π); only keep the ray bound when the
+    # disk arc does not reach it
+    delta = np.where(delta > math.pi - delta_ray, delta, np.minimum(delta, delta_ray))
+    lo = np.maximum(theta - delta, 0.0)
+    hi = np.minimum(theta + delta, sp.theta_end)
+    valid = reach_disk & (hi > lo)
+    return lo, hi, valid
+
+
+def _valid_first(valid, *arrays):
+    """Reorder tracks so that valid ones come first (they are contiguous in k, so order stays)."""
+    order = np.argsort(~valid, axis=1, kind="stable")
+    out = [np.take_along_axis(valid, order, axis=1)]
+    out += [np.take_along_axis(a, order, axis=1) for a in arrays]
+    return out
+
+
+def _theta_at(plan: _Plan, times, start_times):
+    """Nominal θ(t) at sample times, Newton-started from each block's start (B, K, N)."""
+    sp = plan.spiral
+    ts = np.clip(start_times, 0.0, plan.t_end)
+    th_s = sp.theta_at(ts)
+    rate = sp.angular_rate(th_s)
+    tc = np.clip(times, 0.0, plan.t_end)
+    guess = np.maximum(th_s[..., None] + rate[..., None] * (tc - ts[..., None]), 0.0)
+    return theta_at_arc_length(sp.speed * tc, sp.pitch, guess)
+
+
+def _jitter(plan: _Plan, times, rng):
+    """Radial and tangential jitter [µrad] at sample times (B, n) (one process per axis)."""
+    if plan.sampler is None:
+        z = np.zeros_like(times)
+        return z, z
+    j_r = plan.sampler.sample(times, rng)
+    j_t = plan.sampler.sample(times, rng) if plan.dof == 2 else np.zeros_like(times)
+    return j_r, j_t
+
+
+def _relative(plan: _Plan, theta, j_r, j_t, p0, vel, times):
+    """Beam − target (x, y) [µrad]."""
+    rad = plan.spiral.a * theta + j_r
+    c, s = np.cos(theta), np.sin(theta)
+    bx = rad * c - j_t * s
+    by = rad * s + j_t * c
+    if plan.moving:
+        tt = np.clip(times, 0.0, plan.t_end)
+        bx = bx - (p0[:, 0, None] + vel[:, 0, None] * tt)
+        by = by - (p0[:, 1, None] + vel[:, 1, None] * tt)
+    else:
+        bx = bx - p0[:, 0, None]
+        by = by - p0[:, 1, None]
+    return bx, by
+
+
+# ---------------------------------------------------------------------------------------------
+# the three models on one bucket of trials
+# ---------------------------------------------------------------------------------------------
+def _hsm_bucket(plan, p0, vel, t_lo, t_hi, valid, n_samp, rng):
+    b, k = valid.shape
+    dt = plan.dt
+    span = n_samp * dt
+    idx = np.arange(k)
+    lo = np.where(valid, t_lo, -np.inf)
+    start = np.maximum.accumulate(lo - idx * span, axis=1) + idx * span
+    start = np.where(np.isfinite(start), start, 0.0)
+    times = start[:, :, None] + dt * np.arange(n_samp)
+    samp_ok = valid[:, :, None] & (times >= 0.0) & (times <= plan.t_end)
+    flat_t = times.reshape(b, -1)
+    j_r, j_t = _jitter(plan, flat_t, rng)
+    theta = _theta_at(plan, times, start).reshape(b, -1)
+    rx, ry = _relative(plan, theta, j_r, j_t, p0, vel, flat_t)
+    ok = samp_ok.reshape(b, -1)
+    step_ok = ok[:, 1:] & ok[:, :-1] & (np.diff(flat_t, axis=1) <= dt * (1 + 1e-9))
+    # samples outside the scan are pushed far away so they never count
+    rx = np.where(ok, rx, 1e30)
+    return detection.hsm_first_contact(rx, ry, flat_t, plan.thresholds.detection_radius, step_ok)
+
+
+def _nlpm_bucket(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
+    b, k = valid.shape
+    m = plan.steps_per_window
+    t_int = plan.thresholds.integration_time
+    idx = np.arange(k)
+    lo = np.where(valid, i_lo, -(1 << 60))
+    q = np.maximum.accumulate(lo - idx * n_win, axis=1) + idx * n_win
+    q = np.maximum(q, 0)
+    frac = np.arange(n_win * m + 1) / m
+    times = t0[:, None, None] + (q[:, :, None] + frac) * t_int
+    flat_t = times.reshape(b, -1)
+    j_r, j_t = _jitter(plan, flat_t, rng)
+    start_t = t0[:, None] + q * t_int
+    theta = _theta_at(plan, times, start_t).reshape(b, -1)
+    rx, ry = _relative(plan, theta, j_r, j_t, p0, vel, flat_t)
+    inten = detection.gaussian_intensity(rx * rx + ry * ry, plan.thresholds.waist)
+    energy = detection.window_energies(inten.reshape(b, k, n_win * m + 1), m, t_int)
+    win = q[:, :, None] + np.arange(n_win)
+    win_ok = valid[:, :, None] & (win >= i_min[:, None, None]) & (win <= i_max[:, None, None])
+    det = (energy >= plan.thresholds.e_crit) & win_ok
+    hit = det.reshape(b, -1).any(axis=1)
+    ends = t0[:, None, None] + (win + 1) * t_int
+    t_first = np.where(det, ends, np.inf).reshape(b, -1).min(axis=1)
+    return hit, np.where(hit, t_first, np.nan)
+
+
+def _closest_approach(plan, theta, p0, vel):
+    """Nominal closest approach near each passage: θ_ca, t_ca and signed offset x (outward +)."""
+    sp = plan.spiral
+    a, gamma = sp.a, sp.speed
+    th = np.maximum(theta, 0.0)
+    px0, py0 = p0[:, :1], p0[:, 1:]
+    vx, vy = vel[:, :1], vel[:, 1:]
+    for _ in range(6):
+        t = sp.time_at(th)
+        c, s = np.cos(th), np.sin(th)
+        sx = a * th * c - (px0 + vx * t)
+        sy = a * th * s - (py0 + vy * t)
+        dt_dth = a * np.sqrt(1.0 + th * th) / gamma
+        d2t = a * th / (gamma * np.sqrt(1.0 + th * th))
+        dx = a * c - a * th * s - vx * dt_dth
+        dy = a * s + a * th * c - vy * dt_dth
+        ddx = -2 * a * s - a * th * c - vx * d2t
+        ddy = 2 * a * c - a * th * s - vy * d2t
+        g1 = sx * dx + sy * dy
+        g2 = dx * dx + dy * dy + sx * ddx + sy * ddy
+        step = np.where(g2 > 0, g1 / np.where(g2 > 0, g2, 1.0), 0.0)
+        step = np.clip(step, -0.5, 0.5)
+        th = np.maximum(th - step, 0.0)
+    t = sp.time_at(th)
+    c, s = np.cos(th), np.sin(th)
+    sx = (px0 + vx * t) - a * th * c
+    sy = (py0 + vy * t) - a * th * s
+    x = np.hypot(sx, sy) * np.where(sx * c + sy * s >= 0, 1.0, -1.0)
+    return th, t, x
+
+
+def _lim_chunk(plan, p0, vel, theta, rng):
+    b = p0.shape[0]
+    th_ca, t_ca, x = _closest_approach(plan, theta, p0, vel)
+    t_int = plan.thresholds.integration_time
+    j_side = plan.lim_side
+    valid = (theta > -math.pi) & (np.abs(x) <= plan.disk) & (th_ca <= plan.spiral.theta_end)
+    valid, t_ca, x = _valid_first(valid, t_ca, x)
+    n_valid = valid.sum(axis=1)
+    kb = max(int(n_valid.max()), 1)
+    valid, t_ca, x = valid[:, :kb], t_ca[:, :kb], x[:, :kb]
+    # invalid slots repeat the last valid passage so the window starts stay sorted
+    last = np.take_along_axis(t_ca, np.maximum(n_valid - 1, 0)[:, None], axis=1)
+    t_ca = np.where(valid, t_ca, last)
+    offs = np.arange(-j_side, j_side) * t_int
+    starts = t_ca[:, :, None] + offs
+    win_ok = valid[:, :, None] & (starts >= 0.0) & (starts + t_int <= plan.t_end)
+    flat = np.maximum(starts.reshape(b, -1), 0.0)
+    if plan.spectrum is None:
+        means = np.zeros_like(flat)
+    else:
+        from . import noise
+
+        order = None
+        if np.any(np.diff(flat, axis=1) < 0):
+            order = np.argsort(flat, axis=1, kind="stable")
+            flat = np.take_along_axis(flat, order, axis=1)
+        means = noise.sample_window_means(plan.spectrum, t_int, flat, rng)
+        if order is not None:
+            unsorted = np.empty_like(means)
+            np.put_along_axis(unsorted, order, means, axis=1)
+            means = unsorted
+    det = detection.lim_detects(x, means.reshape(starts.shape), plan.lim_radii) & win_ok
+    hit = det.reshape(b, -1).any(axis=1)
+    t_first = np.where(det, starts + t_int, np.inf).reshape(b, -1).min(axis=1)
+    return hit, np.where(hit, t_first, np.nan)
+
+
+def _simulate_inside(plan: _Plan, p0, u, rng):
+    """Detection flags and times for targets inside the scan (B trials)."""
+    b = p0.shape[0]
+    hit = np.zeros(b, bool)
+    t_det = np.full(b, np.nan)
+    if b == 0:
+        return hit, t_det
+    vel = _target_velocity(plan, p0)
+    theta, r_t = _passages(plan, p0, vel)
+    if plan.model == "lim":
+        return _lim_chunk(plan, p0, vel, theta, rng)
+    th_lo, th_hi, valid = _track_arcs(plan, theta, r_t)
+    sp = plan.spiral
+    t_lo, t_hi = sp.time_at(th_lo), sp.time_at(th_hi)
+    valid, t_lo, t_hi = _valid_first(valid, t_lo, t_hi)
+    n_valid = valid.sum(axis=1)
+    if plan.model == "hsm":
+        need = np.where(valid, np.ceil((t_hi - t_lo) / plan.dt).astype(np.int64) + 2, 0).max(axis=1)
+    else:
+        t_int = plan.thresholds.integration_time
+        t0 = -u * t_int
+        i_min = np.ceil(-t0 / t_int - 1e-12).astype(np.int64)
+        i_max = (np.floor((plan.t_end - t0) / t_int + 1e-12) - 1).astype(np.int64)
+        i_lo = np.floor((t_lo - t0[:, None]) / t_int).astype(np.int64)
+        i_hi = np.floor((t_hi - t0[:, None]) / t_int).astype(np.int64)
+        i_lo = np.maximum(i_lo, i_min[:, None])
+        i_hi = np.minimum(i_hi, i_max[:, None])
+        valid &= i_hi >= i_lo
+        need = np.where(valid, i_hi - i_lo + 1, 0).max(axis=1)
+    size = _ladder(need)
+    for s in np.unique(size):
+        rows = np.flatnonzero(size == s)
+        kb = max(int(n_valid[rows].max()), 1)
+        sl = (rows, slice(0, kb))
+        if plan.model == "hsm":
+            h, t = _hsm_bucket(plan, p0[rows], vel[rows], t_lo[sl], t_hi[sl], valid[sl], int(s), rng)
+        else:
+            h, t = _nlpm_bucket(plan, p0[rows], vel[rows], t0[rows], i_lo[sl], valid[sl],
+                                i_min[rows], i_max[rows], int(s), rng)
+        hit[rows] = h
+        t_det[rows] = t
+    return hit, t_det
+
+
+def simulate_block(scenario, block_index: int, n_trials: int, seed: int) -> BlockCounts:
+    """Simulate block ``block_index`` of a run: a pure function of its arguments.
+
+    Parameters
+    ----------
+    scenario : Scenario or dict
+        The scenario, or its :meth:`~linkacq.scenario.Scenario.to_spec` dict (picklable form
+        shipped to workers).
+    block_index : int
+        Index b of the block; its generator is ``default_rng(SeedSequence(seed, spawn_key=(b,)))``.
+    n_trials : int
+        Trials in this block (``BLOCK_TRIALS`` except for the last block of a run).
+    seed : int
+        Run seed (non-negative integer).
+    """
+    plan = _plan(scenario)
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(block_index),)))
+    sc = plan.scenario
+    p0 = rng.standard_normal((n_trials, 2)) * sc.sigma_uc
+    u = rng.random(n_trials)
+    inside = np.hypot(p0[:, 0], p0[:, 1]) <= plan.spiral.r_max
+    idx = np.flatnonzero(inside)
+    hit, t_det = _simulate_inside(plan, p0[idx], u[idx], rng)
+    times = t_det[hit]
+    hist = np.histogram(times, bins=HIST_BINS, range=(0.0, plan.t_end))[0].astype(np.int64)
+    n_in = int(idx.size)
+    n_hit = int(hit.sum())
+    return BlockCounts(block_index=int(block_index), trials=int(n_trials),
+                       failures=n_in - n_hit, outside_scan=int(n_trials - n_in), detected=n_hit,
+                       time_sum=float(times.sum()), time_hist=hist, times=times)
+
+
+# ---------------------------------------------------------------------------------------------
+# executors: map blocks -> results, in block order, lazily
+# ---------------------------------------------------------------------------------------------
+class SerialExecutor:
+    """Runs blocks one after another in this process."""
+
+    def imap(self, fn: Callable, tasks: Iterable[tuple]) -> Iterator:
+        for args in tasks:
+            yield fn(*args)
+
+    def close(self) -> None:
+        pass
+
+
+class FuturesExecutor:
+    """Runs blocks on anything with ``submit(fn, *args) -> future`` (``future.result()``).
+
+    That covers :class:`concurrent.futures.Executor` and ``dask.distributed.Client`` alike.
+    At most ``window`` blocks are in flight; results are yielded in block order, so progress
+    is ordered and a cancel stops after the block being yielded.
+
+    Parameters
+    ----------
+    submitter : object with ``submit``
+    window : int
+        Largest number of blocks submitted but not yet yielded.
+    owns : bool
+        Whether :meth:`close` shuts the submitter down.
+    """
+
+    def __init__(self, submitter, window: int = 4, owns: bool = False):
+        self.submitter = submitter
+        self.window = max(1, int(window))
+        self.owns = owns
+
+    def imap(self, fn: Callable, tasks: Iterable[tuple]) -> Iterator:
+        pending: deque = deque()
+        it = iter(tasks)
+        try:
+            for args in it:
+                pending.append(self.submitter.submit(fn, *args))
+                if len(pending) >= self.window:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for f in pending:
+                f.cancel()
+
+    def close(self) -> None:
+        if self.owns:
+            self.submitter.shutdown(wait=True, cancel_futures=True)
+
+
+class ProcessExecutor(FuturesExecutor):
+    """A local process pool (``workers`` processes, default ``os.cpu_count()``).
+
+    Create one and pass it to several :func:`run` calls to keep the workers (and their cached
+    scenario plans) alive; ``executor="process"`` makes a fresh pool per run.  Workers start
+    from a fork server (safe with the threads of a dashboard).
+    """
+
+    def __init__(self, workers: int | None = None):
+        workers = _check_workers(workers)
+        try:
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(["linkacq.montecarlo"])
+        except ValueError:  # pragma: no cover - platforms without fork server
+            ctx = multiprocessing.get_context("spawn")
+        self.workers = workers
+        super().__init__(cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx),
+                         window=2 * workers, owns=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _check_workers(workers):
+    if workers is None:
+        return os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers <= 0:
+        raise ValueError(f"workers = {workers!r} is out of range: must be an integer >= 1 "
+                         f"(or None for os.cpu_count())")
+    return int(workers)
+
+
+def _check_run_args(trials, seed):
+    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials <= 0:
+        raise ValueError(f"trials = {trials!r} is out of range: must be an integer >= 1")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed = {seed!r} is out of range: must be an integer >= 0")
+
+
+def _is_cancelled(cancel) -> bool:
+    if cancel is None:
+        return False
+    if isinstance(cancel, threading.Event):
+        return cancel.is_set()
+    return bool(cancel())
+
+
+# ---------------------------------------------------------------------------------------------
+# the run
+# ---------------------------------------------------------------------------------------------
+def run(scenario, trials: int, seed: int = 0, *, executor="process", workers=None,
+        progress=None, cancel=None) -> MCResult:
+    """Monte Carlo estimate of P_fail for a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario or dict
+        The scenario (or its spec dict).
+    trials : int
+        Number of trials, >= 1 (drawn in blocks of ``BLOCK_TRIALS``; the last block partial).
+    seed : int
+        Non-negative integer; (scenario, trials, seed) fixes the counts for any executor.
+    executor : {"process", "serial"} or executor object
+        ``"process"``: a local process pool of ``workers`` processes (default
+        ``os.cpu_count()``); ``"serial"``: this process; or an object with
+        ``imap(fn, tasks)`` (e.g. :class:`ProcessExecutor`, :class:`FuturesExecutor`), or with
+        ``submit`` (a :class:`concurrent.futures.Executor`, a Dask ``Client``).
+    workers : int, optional
+        Worker processes for ``executor="process"``.
+    progress : callable, optional
+        ``progress(done_trials, total_trials, partial_result)`` after each block, in block order.
+    cancel : callable or threading.Event, optional
+        Checked between blocks; when it returns True / is set, the run stops and returns the
+        partial result with ``cancelled=True``.
+
+    Returns
+    -------
+    MCResult
+    """
+    _check_run_args(trials, seed)
+    trials, seed = int(trials), int(seed)
+    sc = _scenario_of(scenario)
+    spec = sc.to_spec()
+    plan = _plan(sc)  # validates the scenario and fixes the histogram range here
+    keep_times = trials <= RAW_TIMES_MAX_TRIALS
+    result = MCResult(trials=0, failures=0, outside_scan=0, detected=0, seed=seed,
+                      scenario=spec, model=sc.model, requested_trials=trials,
+                      tail_bound=plan.tail_bound,
+                      detection_time_bins=np.linspace(0.0, plan.t_end, HIST_BINS + 1),
+                      detection_times=np.zeros(0) if keep_times else None)
+    n_blocks = -(-trials // BLOCK_TRIALS)
+
+    owned = False
+    if isinstance(executor, str):
+        if executor == "serial":
+            ex = SerialExecutor()
+        elif executor == "process":
+            n_work = _check_workers(workers)
+            if n_work == 1 or n_blocks == 1:
+                ex = SerialExecutor()
+            else:
+                ex = ProcessExecutor(min(n_work, n_blocks))
+            owned = True
+        else:
+            raise ValueError(f"executor = {executor!r} is not allowed: choose 'process', "
+                             "'serial' or an executor object")
+    elif hasattr(executor, "imap"):
+        ex = executor
+    elif hasattr(executor, "submit"):
+        ex = FuturesExecutor(executor, window=2 * _check_workers(workers))
+    else:
+        raise ValueError(f"executor = {executor!r} is not allowed: choose 'process', 'serial' "
+                         "or an object with imap() or submit()")
+
+    def tasks():
+        for b in range(n_blocks):
+            if _is_cancelled(cancel):
+                return
+            yield (spec, b, min(BLOCK_TRIALS, trials - b * BLOCK_TRIALS), seed)
+
+    t0 = time.perf_counter()
+    gen = ex.imap(simulate_block, tasks())
+    try:
+        for counts in gen:
+            result._add(counts, keep_times)
+            result.elapsed_s = time.perf_counter() - t0
+            if progress is not None:
+                progress(result.trials, trials, result)
+            if _is_cancelled(cancel):
+                break
+    finally:
+        gen.close()
+        if owned:
+            ex.close()
+    result.elapsed_s = time.perf_counter() - t0
+    result.cancelled = result.trials < trials
+    return result

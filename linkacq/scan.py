@@ -1,0 +1,147 @@
+"""Geometry of the Archimedean scan spiral (Sec. 3, CONVENTIONS.md "Geometry").
+
+The nominal beam moves from the centre along ``r = D_t θ / 2π`` (θ ≥ 0, polar angle of the
+beam = θ) at constant speed γ along the arc, using the exact arc length
+
+    s(θ) = (a/2) [θ sqrt(1 + θ²) + asinh θ],      a = D_t / 2π,
+
+so that ``s(θ(t)) = γ t``.  The scan ends at ``R_max``: ``θ_max = 2π R_max / D_t``,
+``t_end = s(θ_max) / γ``.
+
+Everything here works on plain floats / numpy arrays in µrad, s and rad.  Jitter is applied by
+the caller: radial jitter along ``ê_r(θ)``, tangential along ``ê_θ(θ)`` (see
+:func:`beam_position`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Spiral", "arc_length", "beam_position", "theta_at_arc_length"]
+
+#: Newton iterations of the arc-length inversion; convergence is monotone from the start value
+#: sqrt(2 s / a) (s is convex and s(θ) >= a θ²/2), so a fixed count keeps it branch-free.
+_NEWTON_MAX = 60
+_NEWTON_RTOL = 1e-13
+
+
+def arc_length(theta, pitch: float):
+    """Exact arc length ``s(θ)`` [µrad] of the spiral ``r = D_t θ/2π`` from the centre.
+
+    Parameters
+    ----------
+    theta : float or array_like
+        Polar angle(s) θ >= 0 [rad].
+    pitch : float
+        Track pitch D_t [µrad].
+    """
+    a = pitch / (2.0 * math.pi)
+    th = np.asarray(theta, dtype=float)
+    return 0.5 * a * (th * np.sqrt(1.0 + th * th) + np.arcsinh(th))
+
+
+def theta_at_arc_length(s, pitch: float, theta0=None):
+    """Invert :func:`arc_length`: the angle θ [rad] at arc length ``s`` [µrad] (vectorised Newton).
+
+    Parameters
+    ----------
+    s : float or array_like
+        Arc length(s) >= 0 [µrad].
+    pitch : float
+        Track pitch D_t [µrad].
+    theta0 : array_like, optional
+        Start values (broadcastable to ``s``), e.g. a nearby known solution; default the large-θ
+        approximation ``sqrt(2 s / a)``, from which Newton's method converges monotonically.
+    """
+    a = pitch / (2.0 * math.pi)
+    s = np.asarray(s, dtype=float)
+    u = s / a
+    th = np.sqrt(2.0 * u) if theta0 is None else np.broadcast_to(np.asarray(theta0, float), u.shape).copy()
+    for _ in range(_NEWTON_MAX):
+        g = 0.5 * (th * np.sqrt(1.0 + th * th) + np.arcsinh(th)) - u
+        step = g / np.sqrt(1.0 + th * th)
+        th = np.maximum(th - step, 0.0)
+        if np.all(np.abs(step) <= _NEWTON_RTOL * (1.0 + th)):
+            break
+    return th
+
+
+def beam_position(theta, pitch: float, j_r=0.0, j_t=0.0):
+    """Beam centre (x, y) [µrad] at spiral angle θ with radial / tangential jitter.
+
+    ``p = (a θ + j_r) ê_r(θ) + j_t ê_θ(θ)``, ``ê_r = (cos θ, sin θ)``, ``ê_θ = (−sin θ, cos θ)``.
+    """
+    a = pitch / (2.0 * math.pi)
+    th = np.asarray(theta, dtype=float)
+    c, s = np.cos(th), np.sin(th)
+    rad = a * th + j_r
+    return rad * c - j_t * s, rad * s + j_t * c
+
+
+@dataclass(frozen=True)
+class Spiral:
+    """The nominal scan: Archimedean spiral of pitch ``D_t`` at speed ``γ`` out to ``R_max``.
+
+    Parameters
+    ----------
+    pitch : float
+        Track pitch D_t [µrad].
+    speed : float
+        Scan speed γ along the arc [µrad/s].
+    r_max : float
+        Radius at which the scan ends [µrad].
+    """
+
+    pitch: float
+    speed: float
+    r_max: float
+
+    @classmethod
+    def from_scenario(cls, scenario) -> "Spiral":
+        return cls(float(scenario.track_pitch), float(scenario.scan_speed), float(scenario.r_max))
+
+    @property
+    def a(self) -> float:
+        """Spiral constant a = D_t / 2π [µrad/rad]."""
+        return self.pitch / (2.0 * math.pi)
+
+    @property
+    def theta_end(self) -> float:
+        """Polar angle at which the scan ends, θ_max = 2π R_max / D_t [rad]."""
+        return self.r_max / self.a
+
+    @property
+    def t_end(self) -> float:
+        """Duration of the whole scan [s]."""
+        return float(arc_length(self.theta_end, self.pitch)) / self.speed
+
+    def radius(self, theta):
+        """Nominal radius a θ [µrad]."""
+        return self.a * np.asarray(theta, dtype=float)
+
+    def time_at(self, theta):
+        """Time [s] at which the nominal beam reaches angle θ."""
+        return arc_length(theta, self.pitch) / self.speed
+
+    def theta_at(self, t, theta0=None):
+        """Nominal beam angle θ(t) [rad] (exact arc-length inversion), ``t`` >= 0 [s]."""
+        return theta_at_arc_length(self.speed * np.asarray(t, dtype=float), self.pitch, theta0)
+
+    def angular_rate(self, theta):
+        """dθ/dt = γ / (a sqrt(1 + θ²)) [rad/s]."""
+        th = np.asarray(theta, dtype=float)
+        return self.speed / (self.a * np.sqrt(1.0 + th * th))
+
+    def position(self, t, j_r=0.0, j_t=0.0, theta0=None):
+        """Beam centre (x, y) [µrad] at times ``t`` [s] with optional jitter (see :func:`beam_position`)."""
+        return beam_position(self.theta_at(t, theta0), self.pitch, j_r, j_t)
+
+    def passage_times(self, phi, k):
+        """Times [s] at which the nominal beam angle is ``φ + 2πk`` (k-th passage over angle φ).
+
+        ``φ`` in [0, 2π); the gap between passages k and k+1 is ≈ 2π r / γ.
+        """
+        return self.time_at(np.asarray(phi, float) + 2.0 * math.pi * np.asarray(k))
