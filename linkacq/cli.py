@@ -180,4 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # run the package's copy of this module, so that its CLIError is the one commands raise
+    from linkacq.cli import main as _main
+
+    sys.exit(_main())
