@@ -1,0 +1,467 @@
+"""Scenario → plain data of every dashboard view (numpy only, no GUI import).
+
+Each ``*_data(scenario)`` returns a :class:`ViewData`: named curves (x, y arrays), vertical and
+horizontal marks, single points, axis names.  The same objects feed the HoloViews builders in
+:mod:`app.plots`, the CSV export in :mod:`app.state` and the Monte Carlo point lists
+(:func:`mc_points`).  All physics comes from :mod:`linkacq.analytic` and :mod:`linkacq.spectra`;
+this module only chooses grids and labels.
+
+Units as in CONVENTIONS.md: µrad, s, Hz, µrad/s, PSD µrad²/Hz (one-sided).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from linkacq import analytic
+from linkacq.scenario import Scenario
+
+#: Views whose x axis is a scenario parameter that Monte Carlo can sweep.
+MC_VIEWS = ("rms", "fcut", "gamma")
+#: All views, in tab order.
+VIEWS = ("rms", "fcut", "gamma", "geometry", "spectrum", "beam")
+VIEW_TITLES = {
+    "rms": "P_fail vs jitter RMS",
+    "fcut": "P_fail vs cut-off frequency",
+    "gamma": "P_fail vs scan speed",
+    "geometry": "Scan geometry",
+    "spectrum": "Spectrum & autocorrelation",
+    "beam": "Beam & windows",
+}
+
+#: Floor for probabilities on log axes (analytic values can underflow to 0).
+P_FLOOR = 1e-12
+#: Number of points of every analytic sweep.
+N_GRID = 160
+#: Monte Carlo x-values per swept view.
+N_MC_POINTS = 6
+
+
+@dataclass
+class ViewData:
+    """Everything one view draws, as plain arrays (units in the axis labels)."""
+
+    view: str
+    x_label: str
+    y_label: str
+    curves: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    vlines: dict[str, float] = field(default_factory=dict)
+    hlines: dict[str, float] = field(default_factory=dict)
+    points: dict[str, tuple[float, float]] = field(default_factory=dict)
+    logx: bool = False
+    logy: bool = True
+    extra: dict = field(default_factory=dict)
+    note: str = ""
+
+
+# --------------------------------------------------------------------------------------------
+# small helpers around linkacq.analytic (kept tolerant of optional keys)
+# --------------------------------------------------------------------------------------------
+def effective_detection_radius(sc: Scenario) -> float:
+    """R_d at the scenario's T_int [µrad] (differs from the input only in fixed-E_crit mode)."""
+    return float(analytic.operating_radius(sc))
+
+
+def windows_per_side(sc: Scenario) -> int:
+    """J = max(1, round(T_pass / (2 T_int))) windows on each side of closest approach (LIM)."""
+    t_pass = 2.0 * effective_detection_radius(sc) / sc.scan_speed
+    return max(1, int(round(t_pass / (2.0 * sc.integration_time))))
+
+
+def window_radius_list(sc: Scenario) -> np.ndarray:
+    """R_d(n) for the windows of one passage [µrad], n = 1 (touching t_ca) outwards (Eq. 2)."""
+    rd = effective_detection_radius(sc)
+    j = windows_per_side(sc)
+    return np.asarray(_window_radii(rd, sc.waist, sc.scan_speed, sc.integration_time, j), float)
+
+
+@lru_cache(maxsize=256)
+def _window_radii(rd, waist, gamma, t_int, j):
+    try:
+        r = analytic.window_radii(rd, waist, gamma, t_int, j)
+    except TypeError:  # keyword form
+        r = analytic.window_radii(detection_radius=rd, waist=waist, scan_speed=gamma,
+                                  integration_time=t_int, n_windows=j)
+    return tuple(float(v) for v in np.atleast_1d(r)[:j])
+
+
+def all_window_radii(sc: Scenario) -> np.ndarray:
+    """Radii of all 2J windows of a passage: each R_d(n) twice (both sides of t_ca)."""
+    return np.repeat(window_radius_list(sc), 2)
+
+
+def _n_tracks(sc: Scenario):
+    return sc.analytic_tracks or None
+
+
+def _p(sigma, sc: Scenario, **kw) -> np.ndarray:
+    rd = effective_detection_radius(sc)
+    p = analytic.p_fail(np.asarray(sigma, float), rd, sc.track_pitch, **kw)
+    return np.clip(np.asarray(p, float), 0.0, 1.0)
+
+
+def scales(sc: Scenario) -> dict:
+    """analytic.scales, cached on the scenario's spec."""
+    return dict(_scales_cached(sc.to_json()))
+
+
+@lru_cache(maxsize=64)
+def _scales_cached(spec_json: str):
+    sc = Scenario.from_spec(spec_json)
+    return tuple(analytic.scales(sc).items())
+
+
+def _num(d: dict, *keys, default=float("nan")) -> float:
+    for k in keys:
+        v = d.get(k)
+        if v is not None:
+            try:
+                return float(np.atleast_1d(v)[0]) if not isinstance(v, dict) else default
+            except (TypeError, ValueError):
+                continue
+    return default
+
+
+def operating_point(sc: Scenario) -> tuple[float, float]:
+    """(σ used by the analytic model [µrad], analytic P_fail) of the scenario itself."""
+    s = scales(sc)
+    sigma = _num(s, "sigma_f_crit", "rms")
+    p = _num(s, "p_fail")
+    if not math.isfinite(p):
+        p = float(_p([sigma], sc, n_tracks=_n_tracks(sc), drift_per_rev=sc.drift_per_rev)[0])
+    return sigma, p
+
+
+# --------------------------------------------------------------------------------------------
+# view 1: P_fail vs jitter RMS (Eq. 5/6, Fig. 2)
+# --------------------------------------------------------------------------------------------
+def drift_magnitude(sc: Scenario) -> float:
+    """|d| of the ± drift curves [µrad/rev]: the scenario's drift, or R_d/4 (Fig. 2) if none."""
+    return abs(sc.drift_per_rev) if sc.drift_per_rev else sc.detection_radius / 4.0
+
+
+def rms_grid(sc: Scenario) -> np.ndarray:
+    rd = effective_detection_radius(sc)
+    sigma_op, _ = operating_point(sc)
+    hi = max(0.8 * rd, 1.3 * sigma_op if math.isfinite(sigma_op) else 0.0)
+    return np.linspace(0.01 * rd, hi, N_GRID)
+
+
+def rms_data(sc: Scenario) -> ViewData:
+    sigma = rms_grid(sc)
+    d = drift_magnitude(sc)
+    vd = ViewData("rms", "jitter RMS per axis σ [µrad]", "P_fail")
+    n_auto = _n_tracks(sc)
+    vd.curves["2 tracks"] = (sigma, _p(sigma, sc, n_tracks=2))
+    # legend names stay fixed (the plots update in place); the numbers go into the note
+    vd.curves["N tracks"] = (sigma, _p(sigma, sc, n_tracks=n_auto))
+    vd.curves["drift + (beam outward)"] = (sigma, _p(sigma, sc, n_tracks=n_auto, drift_per_rev=+d))
+    vd.curves["drift − (beam inward)"] = (sigma, _p(sigma, sc, n_tracks=n_auto, drift_per_rev=-d))
+    vd.hlines["required P_fail"] = sc.target_p_fail
+    vd.points["operating point"] = operating_point(sc)
+    n_text = "converged (automatic)" if n_auto is None else str(n_auto)
+    vd.note = (f"N tracks: {n_text}; drift curves at ±{d:.4g} µrad/rev = ±{d / sc.detection_radius:.3g}"
+               " R_d per revolution (+ = beam outward). Operating point: σ = jitter RMS up to "
+               "f_crit (Sec. 4.2). Tracks uncorrelated, windows fully correlated (Eq. 5–6).")
+    return vd
+
+
+# --------------------------------------------------------------------------------------------
+# view 2: P_fail vs cut-off / roll-off frequency at fixed LSD (Sec. 4.2, 5.3)
+# --------------------------------------------------------------------------------------------
+def frequency_parameter(sc: Scenario) -> str | None:
+    """Scenario parameter swept on the frequency axis, or None if the shape has none."""
+    return {"blwgn": "f_cut", "lorentz": "f_rolloff", "powerlaw": "f_high"}.get(sc.psd_shape)
+
+
+def _fixed_lsd(sc: Scenario) -> Scenario:
+    """The scenario with its level held as LSD (the frequency sweep keeps the LSD fixed)."""
+    if sc.level_kind == "lsd":
+        return sc
+    s = sc.spectrum()
+    # the LSD that gives the same spectrum at the current corner frequency
+    ref = sc.replace(level_kind="lsd")
+    s_ref = ref.spectrum()
+    k = s.rms() / s_ref.rms() if s_ref is not None and s_ref.rms() > 0 else 1.0
+    return sc.replace(level_kind="lsd", lsd=float(sc.lsd * k))
+
+
+def fcut_grid(sc: Scenario) -> np.ndarray:
+    s = scales(sc)
+    f_crit, f_ny = _num(s, "f_crit"), _num(s, "f_ny")
+    lo = min(f_crit, f_ny) / 30.0
+    hi = max(f_crit, f_ny) * 30.0
+    return np.geomspace(lo, hi, N_GRID)
+
+
+def fcut_data(sc: Scenario) -> ViewData:
+    name = frequency_parameter(sc)
+    vd = ViewData("fcut", "cut-off frequency [Hz]", "P_fail", logx=True)
+    s = scales(sc)
+    f_crit, f_ny = _num(s, "f_crit"), _num(s, "f_ny")
+    vd.vlines["f_crit"] = f_crit
+    vd.vlines["f_ny"] = f_ny
+    vd.hlines["required P_fail"] = sc.target_p_fail
+    f = fcut_grid(sc)
+    if name is None:
+        vd.note = (f"The jitter spectrum '{sc.psd_shape}' has no cut-off/roll-off frequency to "
+                   "sweep; choose BLWGN, Lorentzian or power law.")
+        vd.curves["analytic (σ up to f_crit)"] = (f, np.full_like(f, np.nan))
+        vd.curves["uncorrelated windows (asymptote)"] = (f, np.full_like(f, np.nan))
+        return vd
+    vd.x_label = {"f_cut": "cut-off frequency f_cut [Hz]", "f_rolloff": "roll-off frequency f_r [Hz]",
+                  "f_high": "upper corner f_high [Hz]"}[name]
+    base = _fixed_lsd(sc)
+    sig_crit, sig_full = _band_sigmas(base.to_json(), name, tuple(f), f_crit)
+    n_auto = _n_tracks(sc)
+    vd.curves["analytic (σ up to f_crit)"] = (
+        f, _p(sig_crit, sc, n_tracks=n_auto, drift_per_rev=sc.drift_per_rev))
+    radii = all_window_radii(sc)
+    # beyond RMS ≈ 2 R_d the window picture no longer holds (Sec. 4.2): the asymptote stops at 3 R_d
+    valid = sig_full <= 3.0 * effective_detection_radius(sc)
+    asym = np.full_like(f, np.nan)
+    if valid.any():
+        asym[valid] = window_asymptote(sig_full[valid], radii, sc.track_pitch + sc.drift_per_rev,
+                                       n_auto)
+    vd.curves["uncorrelated windows (asymptote)"] = (f, asym)
+    x_op = getattr(sc, name)
+    vd.points["operating point"] = (x_op, operating_point(sc)[1])
+    vd.extra["parameter"] = name
+    vd.note = (f"Fixed LSD {base.lsd:.4g} µrad/√Hz ({sc.sided}-sided). Analytic: σ integrated up "
+               "to f_crit (worst case); asymptote: all windows of a passage independent, "
+               f"{radii.size} windows with R_d(n) per Eq. 2.")
+    return vd
+
+
+#: Above this many windows the asymptote is evaluated on a fixed offset grid (analytic.p_fail's
+#: adaptive rule grows steeply with the number of distinct radii; M2 has 90 windows).
+EXACT_WINDOWS_MAX = 8
+
+
+def window_asymptote(sigma, radii, pitch_eff, n_tracks=None, n_sigma=48, n_x=201):
+    """Uncorrelated-window asymptote (Eq. 13 inside Eq. 6) of P_fail for each σ [µrad].
+
+    Few windows: :func:`linkacq.analytic.p_fail` (adaptive, ~1e-8). Many windows: the product
+    Π_windows P_tot(x_t; R_d(n)) of :func:`linkacq.analytic.p_miss_given_offset` on a Simpson grid
+    of x_t ∈ [0, D'/2] and n_sigma σ-nodes, interpolated in log P (display accuracy ~1e-3).
+    """
+    sigma = np.asarray(sigma, float)
+    radii = np.asarray(radii, float)
+    if radii.size <= EXACT_WINDOWS_MAX:
+        return np.clip(np.asarray(analytic.p_fail(sigma, radii.max(), pitch_eff, n_tracks=n_tracks,
+                                                  window_radii=radii), float), 0.0, 1.0)
+    r_u, mult = np.unique(np.round(radii, 9), return_counts=True)
+    keep = r_u > 0
+    r_u, mult = r_u[keep], mult[keep]
+    s_nodes = np.linspace(sigma.min(), sigma.max(), n_sigma) if sigma.size > n_sigma else sigma
+    nt = n_tracks or analytic.auto_tracks(s_nodes, r_u.max(), pitch_eff)
+    x = np.linspace(0.0, pitch_eff / 2.0, n_x)
+    w = np.ones(n_x)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    w *= (x[1] - x[0]) / 3.0 * 2.0 / pitch_eff
+    log_tot = np.zeros((s_nodes.size, n_x))
+    with np.errstate(divide="ignore"):
+        for r, m in zip(r_u, mult):
+            p = analytic.p_miss_given_offset(x[None, :], r, pitch_eff, s_nodes[:, None], nt)
+            log_tot += m * np.log(np.clip(p, 1e-300, 1.0))
+    p_nodes = np.exp(log_tot) @ w
+    if s_nodes is sigma:
+        return np.clip(p_nodes, 0.0, 1.0)
+    lp = np.interp(sigma, s_nodes, np.log(np.maximum(p_nodes, 1e-300)))
+    return np.clip(np.exp(lp), 0.0, 1.0)
+
+
+def _corner_spectrum(base: Scenario, name: str, fx: float):
+    """The base scenario's spectrum (fixed LSD) with its corner frequency set to fx [Hz]."""
+    from linkacq import spectra
+
+    if name == "f_cut":
+        return spectra.BLWGN(lsd=base.lsd, f_cut=fx, sided=base.sided)
+    if name == "f_rolloff":
+        return spectra.Lorentzian(lsd=base.lsd, f_rolloff=fx, sided=base.sided)
+    if fx <= base.f_low:
+        return None
+    return spectra.PowerLaw(lsd=base.lsd, exponent=base.powerlaw_exponent, f_low=base.f_low,
+                            f_high=fx, sided=base.sided)
+
+
+@lru_cache(maxsize=32)
+def _band_sigmas(base_json: str, name: str, freqs: tuple, f_crit: float):
+    base = Scenario.from_spec(base_json)
+    sig_crit = np.zeros(len(freqs))
+    sig_full = np.zeros(len(freqs))
+    for i, fx in enumerate(freqs):
+        sp = _corner_spectrum(base, name, float(fx))
+        if sp is not None:
+            sig_crit[i] = float(analytic.band_limited_sigma(sp, f_crit))
+            sig_full[i] = float(sp.rms())
+    return sig_crit, sig_full
+
+
+# --------------------------------------------------------------------------------------------
+# view 3: P_fail vs scan speed (Sec. 4.1, Fig. 3)
+# --------------------------------------------------------------------------------------------
+def gamma_grid(sc: Scenario) -> np.ndarray:
+    g = sc.scan_speed
+    gmin = _num(scales(sc), "gamma_min")
+    lo, hi = g / 100.0, g * 100.0
+    if math.isfinite(gmin) and gmin > 0:
+        lo, hi = min(lo, gmin / 10.0), max(hi, gmin * 10.0)
+    return np.geomspace(max(lo, 1e-6), min(hi, 1e9), N_GRID)
+
+
+def gamma_data(sc: Scenario) -> ViewData:
+    vd = ViewData("gamma", "scan speed γ [µrad/s]", "P_fail", logx=True)
+    g = gamma_grid(sc)
+    sp = sc.spectrum()
+    rd = effective_detection_radius(sc)
+    f_crit = g / (4.0 * rd)  # Eq. 12
+    t_rev = math.sqrt(math.pi / 2.0) * sc.sigma_uc * 2.0 * math.pi / g  # Eq. 8
+    if sp is None:
+        sigma = np.zeros_like(g)
+        rho = np.zeros_like(g)
+    else:
+        sigma = np.asarray([float(analytic.band_limited_sigma(sp, fc)) for fc in f_crit])
+        rho = np.clip(np.asarray(sp.autocorrelation(t_rev), float), -1.0, 1.0)
+    n_auto = _n_tracks(sc)
+    p_uc = _p(sigma, sc, n_tracks=n_auto, drift_per_rev=sc.drift_per_rev)
+    vd.curves["uncorrelated limit (Eq. 6)"] = (g, p_uc)
+    vd.curves["correlated tracks (approximation)"] = (
+        g, np.clip(np.asarray(analytic.correlated_track_p_fail(p_uc, rho), float), 0.0, 1.0))
+    gmin = _num(scales(sc), "gamma_min")
+    vd.vlines["γ_min"] = gmin
+    vd.hlines["required P_fail"] = sc.target_p_fail
+    vd.points["operating point"] = (sc.scan_speed, operating_point(sc)[1])
+    vd.note = ("σ integrated up to f_crit(γ) = γ/(4 R_d); track correlation ρ(T_rev(γ)). "
+               "γ_min: Eq. 11 (ρ(T_rev) = 1/e for the Lorentzian).")
+    return vd
+
+
+# --------------------------------------------------------------------------------------------
+# view 5: spectrum and autocorrelation
+# --------------------------------------------------------------------------------------------
+def spectrum_data(sc: Scenario) -> ViewData:
+    vd = ViewData("spectrum", "frequency f [Hz]", "one-sided PSD per axis [µrad²/Hz]", logx=True)
+    s = scales(sc)
+    marks = {"f_crit": _num(s, "f_crit"), "f_ny": _num(s, "f_ny")}
+    name = frequency_parameter(sc)
+    if name:
+        marks[{"f_cut": "f_cut", "f_rolloff": "f_r", "f_high": "f_high"}[name]] = getattr(sc, name)
+    vd.vlines.update(marks)
+    finite = [v for v in marks.values() if math.isfinite(v) and v > 0]
+    f = np.geomspace(min(finite) / 100.0, max(finite) * 100.0, 400)
+    sp = sc.spectrum()
+    psd = np.zeros_like(f) if sp is None else np.asarray(sp.psd(f), float)
+    psd = np.where(psd > 0, psd, np.nan)
+    vd.curves["PSD S₁(f)"] = (f, psd)
+    t_pass, t_rev = _num(s, "T_pass"), _num(s, "T_rev")
+    tau = np.geomspace(min(t_pass, sc.integration_time) / 100.0, 3.0 * max(t_rev, t_pass), 400)
+    acf = np.zeros_like(tau) if sp is None else np.asarray(sp.autocorrelation(tau), float)
+    vd.extra["acf"] = (tau, acf)
+    vd.extra["acf_marks"] = {"T_pass": t_pass, "T_rev": t_rev, "T_int": sc.integration_time}
+    vd.note = "PSD one-sided per axis (CONVENTIONS.md); ρ(τ) by Wiener–Khinchin."
+    return vd
+
+
+# --------------------------------------------------------------------------------------------
+# view 6: beam profile and windows (Sec. 2, Eq. 1–2)
+# --------------------------------------------------------------------------------------------
+def beam_data(sc: Scenario) -> ViewData:
+    w = sc.waist
+    rd = effective_detection_radius(sc)
+    y_int = sc.scan_speed * sc.integration_time
+    j = windows_per_side(sc)
+    radii = window_radius_list(sc)
+    y_span = max((j + 0.5) * y_int, 2.5 * w)
+    x = np.linspace(-2.5 * w, 2.5 * w, 121)
+    y = np.linspace(-y_span, y_span, 241)
+    intensity = np.exp(-2.0 * (x[None, :] ** 2 + y[:, None] ** 2) / w ** 2)  # I/I0, far field
+    vd = ViewData("beam", "along-track y [µrad]", "lateral offset x [µrad]", logy=False)
+    vd.extra["image"] = (y, x, intensity.T)
+    edges_y, r_step = [], []
+    for k in range(-j, j):
+        n = k + 1 if k >= 0 else -k
+        edges_y += [k * y_int, (k + 1) * y_int]
+        r_step += [radii[n - 1]] * 2
+    vd.curves["+R_d(n)"] = (np.asarray(edges_y), np.asarray(r_step))
+    vd.curves["−R_d(n)"] = (np.asarray(edges_y), -np.asarray(r_step))
+    vd.extra["window_edges"] = [k * y_int for k in range(-j, j + 1)]
+    vd.extra["radii"] = radii
+    vd.note = (f"Track along y, closest approach at y = 0. {2 * j} windows of γT_int = "
+               f"{y_int:.3g} µrad; R_d(n)/R_d = " + ", ".join(f"{r / rd:.3f}" for r in radii))
+    return vd
+
+
+# --------------------------------------------------------------------------------------------
+# view 4: scan geometry with one jittered realisation
+# --------------------------------------------------------------------------------------------
+def geometry_data(sc: Scenario, seed: int = 0, max_points: int = 60_000) -> ViewData:
+    from . import geometry
+
+    g = geometry.realisation(sc, seed=seed, max_points=max_points)
+    vd = ViewData("geometry", "x [µrad]", "y [µrad]", logy=False)
+    vd.curves["nominal spiral"] = (g["x_nom"], g["y_nom"])
+    vd.curves["jittered beam"] = (g["x"], g["y"])
+    vd.points["target"] = (g["target"][0], g["target"][1])
+    vd.extra.update(g)
+    vd.note = g.get("note", "")
+    return vd
+
+
+BUILDERS = {"rms": rms_data, "fcut": fcut_data, "gamma": gamma_data, "spectrum": spectrum_data,
+            "beam": beam_data}
+
+
+def view_data(view: str, sc: Scenario, seed: int = 0) -> ViewData:
+    if view == "geometry":
+        return geometry_data(sc, seed)
+    return BUILDERS[view](sc)
+
+
+# --------------------------------------------------------------------------------------------
+# Monte Carlo sweep points
+# --------------------------------------------------------------------------------------------
+def mc_points(view: str, sc: Scenario, vd: ViewData | None = None) -> list[tuple[float, dict]]:
+    """(x, scenario spec) of the Monte Carlo points of a swept view.
+
+    x-values are chosen where the analytic curve is between 1e-3 and 0.5 (where a few thousand
+    trials resolve P_fail), falling back to an even spread of the grid.
+    """
+    if view not in MC_VIEWS:
+        return []
+    vd = vd or view_data(view, sc)
+    if view == "rms":
+        x, y = next(iter(vd.curves.values()))[0], list(vd.curves.values())[1][1]
+        make = lambda v: sc.replace(level_kind="rms", rms=float(v))  # noqa: E731
+    elif view == "fcut":
+        name = vd.extra.get("parameter")
+        if name is None:
+            return []
+        x, y = next(iter(vd.curves.values()))
+        base = _fixed_lsd(sc)
+        make = lambda v: base.replace(**{name: float(v)})  # noqa: E731
+    else:
+        x, y = next(iter(vd.curves.values()))
+        make = lambda v: sc.replace(scan_speed=float(v))  # noqa: E731
+    xs = _pick(x, y, vd.logx)
+    out = []
+    for v in xs:
+        try:
+            out.append((float(v), make(v).to_spec()))
+        except Exception:  # a sweep value the scenario refuses (e.g. R_max): skip the point
+            continue
+    return out
+
+
+def _pick(x, y, logx):
+    ok = np.isfinite(y) & (y >= 1e-3) & (y <= 0.5)
+    if ok.sum() >= 2:
+        lo, hi = x[ok].min(), x[ok].max()
+    else:
+        lo, hi = x[len(x) // 6], x[-1]
+    xs = np.geomspace(lo, hi, N_MC_POINTS) if logx else np.linspace(lo, hi, N_MC_POINTS)
+    return [float(f"{v:.4g}") for v in xs]

@@ -1,0 +1,525 @@
+"""The linkacq dashboard: ``panel serve app/main.py`` (or ``linkacq serve``).
+
+The model is :class:`linkacq.scenario.Scenario` (param classes, one declaration per parameter);
+this module only builds widgets from those declarations, wires them to the views of
+:mod:`app.curves` / :mod:`app.plots`, the share link of :mod:`app.state` and the Monte Carlo
+scheduler of :mod:`app.scheduler`.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import threading
+
+import holoviews as hv
+import numpy as np
+import panel as pn
+import param
+from panel.io.state import set_curdoc
+
+from linkacq import spectra
+from linkacq.scenario import PRESETS, Choice, Count, Quantity, Scenario, ScenarioError
+
+from app import curves, plots, scheduler
+from app import state as appstate
+
+hv.extension("bokeh", logo=False)
+pn.extension(notifications=False, sizing_mode="stretch_width")
+
+#: Parameters in the sidebar, grouped; every widget comes from the parameter's declaration.
+GROUPS = {
+    "Scan & detection": ["detection_radius", "track_pitch", "scan_speed", "integration_time",
+                         "sigma_uc", "beam_waist", "model", "detection_mode",
+                         "reference_integration_time"],
+    "Jitter spectrum": ["psd_shape", "level_kind", "lsd", "rms", "sided", "f_cut", "f_rolloff",
+                        "powerlaw_exponent", "f_low", "f_high", "dof"],
+    "Drift": ["drift_per_rev", "drift_radius"],
+    "Requirement & model": ["target_p_fail", "analytic_tracks", "scan_radius"],
+}
+#: Widgets shown only for some values of another parameter.
+VISIBLE_WHEN = {
+    "lsd": ("level_kind", {"lsd"}), "rms": ("level_kind", {"rms"}),
+    "f_cut": ("psd_shape", {"blwgn"}), "f_rolloff": ("psd_shape", {"lorentz"}),
+    "powerlaw_exponent": ("psd_shape", {"powerlaw"}), "f_low": ("psd_shape", {"powerlaw"}),
+    "f_high": ("psd_shape", {"powerlaw"}),
+    "reference_integration_time": ("detection_mode", {"fixed_ecrit"}),
+}
+CHOICE_LABELS = {
+    "psd_shape": {"blwgn": "band-limited white (BLWGN)", "lorentz": "1/f² Lorentzian (roll-off f_r)",
+                  "powerlaw": "power law f^-α", "table": "uploaded CSV table", "none": "no jitter"},
+    "level_kind": {"lsd": "LSD (spectral level)", "rms": "RMS per axis"},
+    "sided": {"two": "two-sided (seed's convention)", "one": "one-sided"},
+    "model": {"hsm": "HSM (hard sphere)", "lim": "LIM (linear integration)",
+              "nlpm": "NLPM (non-linear physical)"},
+    "detection_mode": {"fixed_rd": "fixed R_d", "fixed_ecrit": "fixed E_crit"},
+    "dof": {1: "1 (radial only)", 2: "2 (radial + tangential)"},
+}
+#: Log sliders: (low, high) of the slider when the declaration has no softbounds.
+LOG_RANGES = {"target_p_fail": (1e-9, 0.5)}
+TRIALS_DEFAULT = 4000
+
+
+def _label(p) -> str:
+    unit = getattr(p, "unit", "")
+    return f"{p.label} [{unit}]" if unit else p.label
+
+
+def _fmt_value(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+class LogSlider:
+    """A slider over log10(value): the declaration's softbounds, value shown in real units."""
+
+    def __init__(self, name, p, value):
+        lo, hi = (p.softbounds if p.softbounds and None not in p.softbounds
+                  else LOG_RANGES.get(name, p.bounds))
+        self.widget = pn.widgets.FloatSlider(
+            name=_label(p), start=math.log10(lo), end=math.log10(hi), step=0.01,
+            value=self._to(value), format=_LogFormatter(), css_classes=[f"ctl-{name}"])
+
+    @staticmethod
+    def _to(v):
+        return math.log10(v)
+
+    def get(self):
+        return float(f"{10 ** self.widget.value:.6g}")
+
+    def set(self, v):
+        lo, hi = self.widget.start, self.widget.end
+        self.widget.value = min(max(math.log10(v), lo), hi)
+
+
+def _LogFormatter():
+    from bokeh.models import CustomJSTickFormatter
+
+    return CustomJSTickFormatter(code="return Number(Math.pow(10, tick).toPrecision(3)).toString()")
+
+
+class Control:
+    """One scenario parameter's widget, generated from its declaration."""
+
+    def __init__(self, name: str, value):
+        p = Scenario.param[name]
+        self.name, self.p = name, p
+        self._log = None
+        doc = p.doc or ""
+        desc = {"description": doc}
+        cls = [f"ctl-{name}"]
+        if isinstance(p, Choice):
+            labels = CHOICE_LABELS.get(name, {})
+            opts = {labels.get(o, str(o)): o for o in p.objects}
+            self.widget = pn.widgets.Select(name=p.label, options=opts, value=value,
+                                            css_classes=cls, **desc)
+        elif isinstance(p, Count):
+            lo, hi = p.bounds
+            self.widget = pn.widgets.IntInput(name=p.label, value=value, start=lo, end=hi, step=2,
+                                              css_classes=cls, **desc)
+        elif isinstance(p, Quantity) and p.allow_None:
+            lo, hi = p.bounds
+            self.widget = pn.widgets.FloatInput(name=_label(p) + " (empty = auto)", value=value,
+                                                start=lo, end=hi, css_classes=cls, **desc)
+        elif isinstance(p, Quantity) and p.log_scale and (p.softbounds or name in LOG_RANGES):
+            self._log = LogSlider(name, p, value)
+            self.widget = self._log.widget
+        elif isinstance(p, Quantity) and p.softbounds:
+            lo, hi = p.softbounds
+            self.widget = pn.widgets.EditableFloatSlider(
+                name=_label(p), start=lo, end=hi, fixed_start=p.bounds[0], fixed_end=p.bounds[1],
+                step=_nice_step(lo, hi), value=value, css_classes=cls)
+        else:
+            lo, hi = p.bounds
+            self.widget = pn.widgets.FloatInput(name=_label(p), value=value, start=lo, end=hi,
+                                                css_classes=cls, **desc)
+        has_desc = "description" in type(self.widget).param
+        self.view = self.widget if has_desc else pn.Row(
+            self.widget, pn.widgets.TooltipIcon(value=doc, width=20, margin=(28, 0, 0, 0)),
+            sizing_mode="stretch_width")
+        self.extra = pn.pane.Markdown("", margin=(-12, 10, 0, 10), styles={"font-size": "0.85em",
+                                                                            "color": "#555"})
+
+    def get(self):
+        return self._log.get() if self._log else self.widget.value
+
+    def set(self, v):
+        if self._log:
+            if v is not None:
+                self._log.set(v)
+        else:
+            self.widget.value = v
+
+    def layout(self):
+        return pn.Column(self.view, self.extra, margin=0, sizing_mode="stretch_width")
+
+
+def _nice_step(lo, hi):
+    span = hi - lo
+    return float(f"{10 ** math.floor(math.log10(span / 200)):.0e}") if span > 0 else 1.0
+
+
+def _sci(v, unit=""):
+    if v is None:
+        return "–"
+    if isinstance(v, (list, tuple)):
+        return ", ".join(_sci(x) for x in v) + (f" {unit}" if unit else "")
+    if isinstance(v, str):
+        return v
+    v = float(v)
+    if not math.isfinite(v):
+        return "–"
+    txt = f"{v:.4g}" if 1e-3 <= abs(v) < 1e5 or v == 0 else f"{v:.3e}"
+    return f"{txt} {unit}".strip()
+
+
+class Dashboard(pn.viewable.Viewer):
+    """One session's dashboard. ``query``: share-link fields (defaults to the request's)."""
+
+    view = param.Selector(objects=list(curves.VIEWS), default=appstate.DEFAULT_VIEW)
+    seed = param.Integer(default=appstate.DEFAULT_SEED, bounds=(0, appstate.MAX_SEED))
+
+    def __init__(self, query: dict | None = None, sched: scheduler.Scheduler | None = None,
+                 **params):
+        super().__init__(**params)
+        if query is None:
+            query = dict(pn.state.session_args or {}) if pn.state.curdoc else {}
+        st = appstate.parse_query(query)
+        self.scenario = st.scenario
+        self.view, self.seed = st.view, st.seed
+        self._doc = pn.state.curdoc
+        self._lock = threading.Lock()
+        self._mc_pending = False
+        self._updating = False
+        self._stale = set(curves.VIEWS)
+        self._data: dict[str, curves.ViewData] = {}
+        self._mc_results: list[dict] = []
+
+        self.notice = pn.pane.Alert("\n\n".join(["**The link had problems; those fields use "
+                                                 "their defaults:**"] + [f"- {e}" for e in st.errors]),
+                                    alert_type="warning", visible=bool(st.errors),
+                                    css_classes=["query-notice"])
+        self.input_error = pn.pane.Alert("", alert_type="danger", visible=False,
+                                         css_classes=["input-error"])
+        self.controls = {n: Control(n, getattr(self.scenario, n))
+                         for g in GROUPS.values() for n in g}
+        for c in self.controls.values():
+            c.widget.param.watch(lambda ev, c=c: self._on_control(c), "value")
+        self.preset = pn.widgets.Select(name="Preset", options=["(custom)"] + list(PRESETS),
+                                        value="(custom)", css_classes=["ctl-preset"],
+                                        description="Load one of the seed's scenarios (Table 1, "
+                                                    "Sec. 4–5); every field stays editable.")
+        self.preset.param.watch(self._on_preset, "value")
+        self.upload = pn.widgets.FileInput(accept=".csv,.txt", css_classes=["ctl-upload"])
+        self.upload.param.watch(self._on_upload, "value")
+        self.upload_help = pn.pane.Markdown(
+            "PSD table: CSV of f [Hz], PSD [µrad²/Hz] (sidedness as selected above).",
+            styles={"font-size": "0.85em"})
+        self.mc_on = pn.widgets.Checkbox(name="Monte Carlo for the visible view", value=True)
+        self.trials = pn.widgets.IntInput(name="MC trials per batch", value=TRIALS_DEFAULT,
+                                          start=100, end=10_000_000, step=1000,
+                                          css_classes=["ctl-trials"],
+                                          description="Trials of every batch after the first "
+                                                      "(the first has 1000, one MC block).")
+        self.seed_input = pn.widgets.IntInput(name="MC seed", value=self.seed, start=0,
+                                              end=appstate.MAX_SEED, css_classes=["ctl-seed"],
+                                              description="Same scenario + seed → same MC points.")
+        for w in (self.mc_on, self.trials):
+            w.param.watch(lambda ev: self._restart_mc(), "value")
+        self.seed_input.param.watch(self._on_seed, "value")
+        self.progress = pn.indicators.Progress(value=0, max=1, bar_color="info", height=10,
+                                               sizing_mode="stretch_width")
+        self.progress_text = pn.pane.Str("", css_classes=["mc-progress"])
+        self.card = pn.pane.HTML("", css_classes=["key-numbers"], sizing_mode="stretch_width")
+        self.view_note = pn.pane.Markdown("", css_classes=["view-note"],
+                                          styles={"font-size": "0.9em"})
+        self.csv_download = pn.widgets.FileDownload(callback=self._csv, filename="linkacq.csv",
+                                                    label="CSV of this view", button_type="primary",
+                                                    css_classes=["dl-csv"])
+        self.json_download = pn.widgets.FileDownload(callback=self._json,
+                                                     filename="linkacq-scenario.json",
+                                                     label="Scenario JSON (linkacq mc --scenario)",
+                                                     css_classes=["dl-json"])
+        self._build_views()
+        sched = sched or scheduler.get_scheduler()
+        self.mc_unavailable = scheduler.mc_available(sched.run_path)
+        self.mc = sched.open_session(self._mc_updated)
+        if self._doc is not None and self._doc.session_context is not None:
+            pn.state.on_session_destroyed(self._destroyed)
+        self._sync_controls()
+        self._refresh(restart=True, url=False)
+
+    # --- layout -----------------------------------------------------------------------------
+    def _build_views(self):
+        self.pipes = {v: hv.streams.Pipe(data=self._compute(v)) for v in curves.VIEWS}
+        self.mc_pipes = {v: hv.streams.Pipe(data=[]) for v in curves.MC_VIEWS}
+        panes = {}
+        for v in curves.MC_VIEWS:
+            dm = hv.DynamicMap(plots.sweep_overlay, streams={"vd": self.pipes[v].param.data})
+            mc = hv.DynamicMap(lambda data, v=v: plots.mc_overlay(v, data or []),
+                               streams=[self.mc_pipes[v]])
+            panes[v] = pn.pane.HoloViews((dm * mc).opts(**plots.sweep_plot_opts(v)),
+                                         sizing_mode="stretch_width", min_height=420,
+                                         css_classes=[f"plot-{v}"])
+        panes["geometry"] = pn.pane.HoloViews(
+            hv.DynamicMap(plots.geometry_overlay, streams={"vd": self.pipes["geometry"].param.data}),
+            sizing_mode="stretch_width", min_height=500, css_classes=["plot-geometry"])
+        psd = hv.DynamicMap(plots.psd_overlay, streams={"vd": self.pipes["spectrum"].param.data})
+        acf = hv.DynamicMap(plots.acf_overlay, streams={"vd": self.pipes["spectrum"].param.data})
+        panes["spectrum"] = pn.Row(pn.pane.HoloViews(psd, sizing_mode="stretch_width"),
+                                   pn.pane.HoloViews(acf, sizing_mode="stretch_width"),
+                                   css_classes=["plot-spectrum"], min_height=380)
+        panes["beam"] = pn.pane.HoloViews(
+            hv.DynamicMap(plots.beam_overlay, streams={"vd": self.pipes["beam"].param.data}),
+            sizing_mode="stretch_width", min_height=440, css_classes=["plot-beam"])
+        self.tabs = pn.Tabs(*[(curves.VIEW_TITLES[v], panes[v]) for v in curves.VIEWS],
+                            active=curves.VIEWS.index(self.view), dynamic=True,
+                            css_classes=["views"], sizing_mode="stretch_width")
+        self.tabs.param.watch(self._on_tab, "active")
+
+    def __panel__(self):
+        groups = []
+        for title, names in GROUPS.items():
+            items = [self.controls[n].layout() for n in names]
+            if title == "Jitter spectrum":
+                items.insert(1, pn.Column(self.upload, self.upload_help, margin=0))
+            groups.append(pn.Card(*items, title=title, collapsed=title not in
+                                  ("Scan & detection", "Jitter spectrum"), margin=(4, 0)))
+        mc = pn.Card(self.mc_on, self.trials, self.seed_input, self.progress, self.progress_text,
+                     title="Monte Carlo", margin=(4, 0))
+        sidebar = pn.Column(self.preset, *groups, mc, width=340, sizing_mode="fixed",
+                            scroll=True, height=900)
+        main = pn.Column(
+            pn.pane.Markdown("## linkacq — acquisition failure probability of a scanned optical "
+                             "link", margin=(0, 10)),
+            self.notice, self.input_error, self.tabs, self.view_note,
+            pn.Row(self.csv_download, self.json_download,
+                   pn.pane.Markdown("PNG: the save tool of each plot.", margin=(12, 10))),
+            pn.pane.Markdown("### Key numbers", margin=(0, 10)), self.card,
+            sizing_mode="stretch_width")
+        return pn.Row(sidebar, main, sizing_mode="stretch_width")
+
+    # --- input handling ---------------------------------------------------------------------
+    def _on_control(self, c: Control):
+        if self._updating:
+            return
+        value = c.get()
+        if value == getattr(self.scenario, c.name):
+            return
+        self._apply({c.name: value}, revert=c)
+
+    def _apply(self, changes: dict, revert: Control | None = None) -> bool:
+        try:
+            new = self.scenario.replace(**changes)
+        except (ScenarioError, ValueError, TypeError) as exc:
+            self.input_error.object = f"**Not applied:** {exc}"
+            self.input_error.visible = True
+            self._sync_controls()  # the widgets show the scenario that is still in force
+            return False
+        self.input_error.visible = False
+        self.scenario = new
+        if self.preset.value != "(custom)" and not self._updating:
+            self._set_silently(self.preset, "(custom)")
+        self._sync_controls()
+        self._refresh(restart=True)
+        return True
+
+    def _set_silently(self, w, v):
+        self._updating = True
+        try:
+            w.value = v
+        finally:
+            self._updating = False
+
+    def _on_preset(self, ev):
+        if self._updating or ev.new == "(custom)":
+            return
+        new = Scenario(**PRESETS[ev.new])
+        self.input_error.visible = False
+        self.scenario = new
+        self._sync_controls()
+        self._refresh(restart=True)
+
+    def _on_upload(self, ev):
+        if not ev.new:
+            return
+        try:
+            text = ev.new.decode("utf-8-sig") if isinstance(ev.new, bytes) else str(ev.new)
+            f, psd = spectra.parse_psd_csv(text, source=self.upload.filename or "upload")
+            table = [[float(a), float(b)] for a, b in zip(f, psd)]
+        except (ValueError, UnicodeDecodeError) as exc:
+            self.input_error.object = f"**Uploaded PSD not used:** {exc}"
+            self.input_error.visible = True
+            return
+        self._apply({"psd_shape": "table", "psd_table": table})
+
+    def _on_seed(self, ev):
+        self.seed = int(ev.new)
+        self._stale.add("geometry")
+        self._refresh(restart=True)
+
+    def _on_tab(self, ev):
+        self.view = curves.VIEWS[ev.new]
+        self._refresh(restart=True)
+
+    def _sync_controls(self):
+        self._updating = True
+        try:
+            for n, c in self.controls.items():
+                v = getattr(self.scenario, n)
+                if c.get() != v:
+                    c.set(v)
+                if n in VISIBLE_WHEN:
+                    dep, vals = VISIBLE_WHEN[n]
+                    c.view.visible = getattr(self.scenario, dep) in vals
+            self.upload.visible = self.upload_help.visible = self.scenario.psd_shape == "table"
+            sc = self.scenario
+            rd = sc.detection_radius
+            self.controls["track_pitch"].extra.object = (
+                f"D_t = {sc.track_pitch / rd:.3g} R_d; overlap 2R_d − D_t = "
+                f"{2 * rd - sc.track_pitch:.4g} µrad")
+            self.controls["drift_per_rev"].extra.object = (
+                f"= {sc.drift_per_rev / rd:+.3g} R_d per revolution (+ = beam outward); "
+                f"v_r = {sc.radial_velocity:.3g} µrad/s at R0 = {sc.drift_reference_radius:.4g} µrad")
+            self.controls["scan_speed"].extra.object = f"γ = {_fmt_value(sc.scan_speed)} µrad/s"
+            self.controls["integration_time"].extra.object = (
+                f"T_int = {_fmt_value(sc.integration_time)} s")
+            self.controls["target_p_fail"].extra.object = f"= {100 * sc.target_p_fail:.3g} %"
+            self.controls["lsd"].extra.object = f"{sc.sided}-sided, per axis"
+        finally:
+            self._updating = False
+
+    # --- views -------------------------------------------------------------------------------
+    def _compute(self, view: str) -> curves.ViewData:
+        vd = curves.view_data(view, self.scenario, self.seed)
+        self._data[view] = vd
+        self._stale.discard(view)
+        return vd
+
+    def _refresh(self, restart=True, url=True):
+        v = self.view
+        self._stale = set(curves.VIEWS)
+        vd = self._compute(v)
+        self.pipes[v].send(vd)
+        self.view_note.object = vd.note
+        self.csv_download.filename = f"linkacq-{v}.csv"
+        self._update_card()
+        if url:
+            self._update_url()
+        if restart:
+            self._restart_mc()
+
+    def _update_url(self):
+        loc = pn.state.location if self._doc is not None else None
+        if loc is not None:
+            loc.search = appstate.to_search(self.scenario, self.view, self.seed)
+
+    def share_search(self) -> str:
+        return appstate.to_search(self.scenario, self.view, self.seed)
+
+    # --- Monte Carlo -------------------------------------------------------------------------
+    def mc_point_list(self) -> list[tuple[float, dict]]:
+        vd = self._data.get(self.view)
+        pts = curves.mc_points(self.view, self.scenario, vd) if self.view in curves.MC_VIEWS else []
+        return pts
+
+    def _restart_mc(self):
+        if self.mc_unavailable or not self.mc_on.value:
+            self.mc.cancel()
+            self.progress_text.object = self.mc_unavailable or "Monte Carlo off"
+            self._push_mc()
+            return
+        pts = self.mc_point_list()
+        labels = ["sweep"] * len(pts)
+        pts.append((float("nan"), self.scenario.to_spec()))
+        labels.append("op")
+        self.mc.start(pts, int(self.trials.value), int(self.seed), labels=labels)
+
+    def _mc_updated(self):
+        """Called from the scheduler's thread: push to the browser on the session's own loop."""
+        doc = self._doc
+        if doc is None or doc.session_context is None:
+            self._push_mc()
+            return
+        with self._lock:
+            if self._mc_pending:
+                return
+            self._mc_pending = True
+        with set_curdoc(doc):
+            pn.state.execute(self._push_mc, schedule=True)
+
+    def _push_mc(self):
+        with self._lock:
+            self._mc_pending = False
+        res = self.mc.results()
+        sweep = [r for r in res if r["label"] == "sweep"]
+        self._mc_results = sweep
+        self._mc_op = next((r for r in res if r["label"] == "op"), None)
+        if self.view in self.mc_pipes:
+            self.mc_pipes[self.view].send(sweep)
+        done, total = self.mc.progress()
+        self.progress.max = max(total, 1)
+        self.progress.value = min(done, max(total, 1))
+        n = sum(r["trials"] for r in res)
+        if not self.mc_unavailable and self.mc_on.value:
+            errs = f" — {self.mc.errors[0]}" if self.mc.errors else ""
+            self.progress_text.object = (f"{done}/{total} batches, {n} trials, "
+                                         f"{len(sweep)} sweep points{errs}")
+        self._update_card()
+
+    # --- card, downloads ---------------------------------------------------------------------
+    def _update_card(self):
+        sc = self.scenario
+        s = curves.scales(sc)
+        units = getattr(__import__("linkacq.analytic", fromlist=["SCALES_UNITS"]),
+                        "SCALES_UNITS", {})
+        rows = [("P_fail (analytic, Eq. 6 at σ up to f_crit)", _sci(s.get("p_fail"))),
+                ("required P_fail", _sci(sc.target_p_fail))]
+        op = getattr(self, "_mc_op", None)
+        if op:
+            rows.append(("P_fail Monte Carlo so far",
+                         f"{_sci(op['p_fail'])} [95 %: {_sci(op['ci_low'])} – {_sci(op['ci_high'])}]"
+                         f", {op['failures']}/{op['trials']} trials"
+                         + (f", {op['outside']} outside scan" if op.get("outside") else "")))
+        else:
+            rows.append(("P_fail Monte Carlo so far", self.mc_unavailable or "running…"))
+        skip = {"p_fail", "target_p_fail"}
+        for k, v in s.items():
+            if k in skip or isinstance(v, dict):
+                continue
+            rows.append((k, _sci(v, units.get(k, ""))))
+        html = "".join(f"<tr><td>{k}</td><td class='v' data-key='{k}'>{v}</td></tr>"
+                       for k, v in rows)
+        self.card.object = (
+            "<table style='border-collapse:collapse;font-size:0.92em'>" + html + "</table>"
+            "<style>td{padding:2px 12px;border-bottom:1px solid #eee}</style>")
+
+    def _csv(self):
+        vd = self._data.get(self.view) or self._compute(self.view)
+        mc = self._mc_results if self.view in curves.MC_VIEWS else []
+        return io.StringIO(appstate.export_csv(vd, mc))
+
+    def _json(self):
+        return io.StringIO(appstate.scenario_json(self.scenario))
+
+    def _destroyed(self, session_context):
+        self.mc.close()
+
+
+def create_app() -> pn.viewable.Viewable:
+    """A fresh dashboard for the current session (never raises: errors become a notice)."""
+    try:
+        return Dashboard().__panel__()
+    except Exception as exc:  # keep tracebacks out of the browser
+        import logging
+
+        logging.getLogger("linkacq.app").exception("dashboard failed to start")
+        return pn.pane.Alert(f"The dashboard could not start: {type(exc).__name__}: {exc}",
+                             alert_type="danger")
+
+
+if __name__.startswith("bokeh_app") or __name__ == "__main__":
+    scheduler.get_scheduler().warm_up()
+    create_app().servable(title="linkacq")

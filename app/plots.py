@@ -1,0 +1,224 @@
+"""Element builders: plain data (:class:`app.curves.ViewData`, MC point lists) → HoloViews.
+
+Pure functions, no widgets and no Panel import: the dashboard wraps them in DynamicMaps and the
+figure generator calls them with ``backend="matplotlib"``.  Every builder returns the same
+element structure (same types, groups and labels) for any input, so that a DynamicMap can update
+the plot in place (only the data sources change in the browser).
+"""
+
+from __future__ import annotations
+
+import math
+
+import holoviews as hv
+import numpy as np
+
+from .curves import P_FLOOR, ViewData
+
+#: Curve colours by legend name (colour-blind-safe Tol palette); anything else gets grey.
+COLORS = {
+    "2 tracks": "#EE6677", "N tracks": "#4477AA", "drift + (beam outward)": "#228833",
+    "drift − (beam inward)": "#CCBB44",
+    "analytic (σ up to f_crit)": "#4477AA", "uncorrelated windows (asymptote)": "#EE6677",
+    "uncorrelated limit (Eq. 6)": "#4477AA", "correlated tracks (approximation)": "#EE6677",
+    "nominal spiral": "#BBBBBB", "jittered beam": "#4477AA", "PSD S₁(f)": "#4477AA",
+}
+DASHED = {"drift + (beam outward)", "drift − (beam inward)", "uncorrelated windows (asymptote)",
+          "correlated tracks (approximation)"}
+X_DIMS = {"rms": "sigma", "fcut": "f", "gamma": "gamma"}
+MC_COLOR = "#000000"
+
+
+def _line(backend, color, dashed=False, width=2.0):
+    if backend == "bokeh":
+        return dict(color=color, line_width=width, line_dash="dashed" if dashed else "solid")
+    return dict(color=color, linewidth=width, linestyle="--" if dashed else "-")
+
+
+def _mark(backend, color):
+    if backend == "bokeh":
+        return dict(color=color, line_width=1.5, line_dash="dotted")
+    return dict(color=color, linewidth=1.2, linestyle=":")
+
+
+def _finite(v, fallback):
+    return float(v) if v is not None and math.isfinite(v) else float(fallback)
+
+
+def _ylim(vd: ViewData):
+    ys = np.concatenate([np.asarray(y, float) for _, y in vd.curves.values()] or [np.ones(1)])
+    ys = ys[np.isfinite(ys) & (ys > P_FLOOR)]
+    lo = max(ys.min() / 3.0, 1e-10) if ys.size else 1e-6
+    return (min(lo, 1e-4), 1.5)
+
+
+def sweep_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
+    """Views 1–3: analytic curves, vertical marks, required-P line, operating point (log y)."""
+    x_any = next(iter(vd.curves.values()))[0] if vd.curves else np.array([1.0])
+    x_lo, x_hi = float(np.nanmin(x_any)), float(np.nanmax(x_any))
+    ylim = _ylim(vd)
+    # ranges travel with the dimensions, so they survive composition with the MC overlay
+    xdim = hv.Dimension(X_DIMS.get(vd.view, "x"), label=vd.x_label, range=(x_lo, x_hi))
+    ydim = hv.Dimension("P_fail", label=vd.y_label, range=ylim)
+    layers = []
+    for name, (x, y) in vd.curves.items():
+        y = np.clip(np.asarray(y, float), P_FLOOR, 1.0)
+        layers.append(hv.Curve((np.asarray(x, float), y), xdim, ydim, label=name).opts(
+            backend=backend, **_line(backend, COLORS.get(name, "#777777"), name in DASHED)))
+    texts_x, texts = [], []
+    for name, xv in vd.vlines.items():
+        ok = xv is not None and math.isfinite(xv) and x_lo <= xv <= x_hi
+        xv = _finite(xv, x_lo) if ok else x_lo
+        layers.append(hv.VLine(xv, kdims=[xdim, ydim]).opts(
+            backend=backend, alpha=1.0 if ok else 0.0, **_mark(backend, "#555555")))
+        texts_x.append(xv)
+        texts.append(name if ok else "")
+    for name, yv in vd.hlines.items():
+        layers.append(hv.HLine(_finite(yv, ylim[0]), kdims=[xdim, ydim]).opts(
+            backend=backend, **_mark(backend, "#AA3377")))
+    layers.append(hv.Labels((texts_x, [ylim[1] * 0.6] * len(texts), texts), [xdim, ydim], "text")
+                  .opts(backend=backend, text_color="#555555") if backend == "bokeh" else
+                  hv.Labels((texts_x, [ylim[1] * 0.6] * len(texts), texts), [xdim, ydim], "text"))
+    px, py = vd.points.get("operating point", (float("nan"), float("nan")))
+    ok = math.isfinite(px) and math.isfinite(py)
+    pts = hv.Scatter(([px if ok else x_lo], [max(py, P_FLOOR) if ok else ylim[0]]), xdim, ydim,
+                     label="operating point")
+    if backend == "bokeh":
+        pts = pts.opts(color="#AA3377", marker="diamond", size=14 if ok else 0, backend=backend)
+    else:
+        pts = pts.opts(color="#AA3377", marker="D", s=60 if ok else 0, backend=backend)
+    layers.append(pts)
+    return hv.Overlay(layers).opts(backend=backend, **sweep_plot_opts(vd.view, backend))
+
+
+def sweep_plot_opts(view: str, backend: str = "bokeh") -> dict:
+    """Overlay-level options of views 1–3 (apply them again after composing with MC points)."""
+    common = dict(logy=True, logx=view in ("fcut", "gamma"), show_grid=True,
+                  legend_position="bottom_left" if view == "rms" else "top_right")
+    if backend == "bokeh":
+        common.update(responsive=True, min_height=420, tools=["hover", "save"],
+                      active_tools=["box_zoom"], framewise=True)
+    return common
+
+
+def mc_overlay(view: str, points: list[dict], backend: str = "bokeh") -> hv.Overlay:
+    """Monte Carlo points with 95 % intervals.
+
+    ``points``: dicts with ``x``, ``p_fail``, ``ci_low``, ``ci_high`` (fractions), ``trials``.
+    Points with zero failures are drawn at their upper bound / 3 with the bar up to the bound.
+    """
+    xdim = hv.Dimension(X_DIMS.get(view, "x"))
+    ydim = hv.Dimension("P_fail")
+    x = np.array([p["x"] for p in points], float)
+    p = np.array([p["p_fail"] for p in points], float)
+    lo = np.array([p_["ci_low"] for p_ in points], float)
+    hi = np.array([p_["ci_high"] for p_ in points], float)
+    n = np.array([p_["trials"] for p_ in points], float)
+    y = np.where(p > 0, p, hi / 3.0)
+    y = np.maximum(y, P_FLOOR)
+    neg = np.maximum(y - np.maximum(lo, P_FLOOR), 0.0)
+    pos = np.maximum(hi - y, 0.0)
+    bars = hv.ErrorBars((x, y, neg, pos), xdim, [ydim, "yerrneg", "yerrpos"], label="Monte Carlo")
+    sc = hv.Scatter((x, y, n), xdim, [ydim, "trials"], label="Monte Carlo")
+    if backend == "bokeh":
+        bars = bars.opts(color=MC_COLOR, line_width=1.5, backend=backend)
+        sc = sc.opts(color=MC_COLOR, size=8, marker="circle", tools=["hover"], backend=backend)
+    else:
+        bars = bars.opts(color=MC_COLOR, backend=backend)
+        sc = sc.opts(color=MC_COLOR, s=25, backend=backend)
+    return hv.Overlay([bars, sc])
+
+
+def geometry_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
+    """View 4: spiral, jittered path, target, detection circle, windows of the nearest passage."""
+    e = vd.extra
+    kd = [hv.Dimension("x", label="x [µrad]"), hv.Dimension("y", label="y [µrad]")]
+    nominal = hv.Path([np.column_stack(vd.curves["nominal spiral"])], kd, label="nominal spiral")
+    beam = hv.Path([np.column_stack(vd.curves["jittered beam"])], kd, label="jittered beam")
+    wins = [np.column_stack(w) for w in e.get("windows", [])] or [np.zeros((2, 2))]
+    windows = hv.Path(wins, kd, label="windows near target")
+    circle = hv.Path([np.column_stack(e["circle"])], kd, label="detection radius R_d")
+    tx, ty = e["target"]
+    target = hv.Points(([tx], [ty]), kd, label="target")
+    if backend == "bokeh":
+        nominal = nominal.opts(color="#BBBBBB", line_width=1)
+        beam = beam.opts(color="#4477AA", line_width=1, alpha=0.7)
+        windows = windows.opts(color="#EE6677", line_width=4)
+        circle = circle.opts(color="#AA3377", line_width=2)
+        target = target.opts(color="#AA3377", size=10, marker="x")
+        extra = dict(responsive=True, min_height=480, data_aspect=1, framewise=True,
+                     tools=["save"], legend_position="top_right")
+    else:
+        nominal = nominal.opts(color="#BBBBBB", linewidth=0.6)
+        beam = beam.opts(color="#4477AA", linewidth=0.6, alpha=0.7)
+        windows = windows.opts(color="#EE6677", linewidth=2.5)
+        circle = circle.opts(color="#AA3377", linewidth=1.5)
+        target = target.opts(color="#AA3377", s=60, marker="x")
+        extra = dict(aspect="equal")
+    return hv.Overlay([nominal, beam, windows, circle, target]).opts(**extra)
+
+
+def psd_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
+    """View 5a: log–log one-sided PSD with f_crit, f_ny and the corner frequency marked."""
+    f, s = vd.curves["PSD S₁(f)"]
+    kd, vdim = hv.Dimension("f", label=vd.x_label), hv.Dimension("psd", label=vd.y_label)
+    good = np.isfinite(s) & (s > 0)
+    top = float(np.nanmax(s[good])) if good.any() else 1.0
+    layers = [hv.Curve((f, np.where(good, s, np.nan)), kd, vdim, label="PSD S₁(f)")
+              .opts(backend=backend, **_line(backend, "#4477AA"))]
+    xs, names = [], []
+    for name, v in vd.vlines.items():
+        v = _finite(v, f[0])
+        layers.append(hv.VLine(v, kdims=[kd, vdim]).opts(backend=backend, **_mark(backend, "#555555")))
+        xs.append(v)
+        names.append(name)
+    layers.append(hv.Labels((xs, [top * 2.0] * len(xs), names), [kd, vdim], "text"))
+    extra = dict(logx=True, logy=True, show_grid=True, title="Jitter spectrum (per axis)")
+    if backend == "bokeh":
+        extra.update(responsive=True, min_height=360, framewise=True, tools=["hover", "save"])
+    return hv.Overlay(layers).opts(**extra)
+
+
+def acf_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
+    """View 5b: normalised autocorrelation ρ(τ) with T_pass, T_rev, T_int marked."""
+    tau, rho = vd.extra["acf"]
+    kd, vdim = hv.Dimension("tau", label="lag τ [s]"), hv.Dimension("rho", label="ρ(τ)")
+    layers = [hv.Curve((tau, rho), kd, vdim, label="ρ(τ)").opts(backend=backend,
+                                                                **_line(backend, "#4477AA"))]
+    xs, names = [], []
+    for name, v in vd.extra["acf_marks"].items():
+        v = _finite(v, tau[0])
+        layers.append(hv.VLine(v, kdims=[kd, vdim]).opts(backend=backend, **_mark(backend, "#555555")))
+        xs.append(v)
+        names.append(name)
+    layers.append(hv.Labels((xs, [1.05] * len(xs), names), [kd, vdim], "text"))
+    extra = dict(logx=True, ylim=(-0.3, 1.15), show_grid=True, title="Autocorrelation")
+    if backend == "bokeh":
+        extra.update(responsive=True, min_height=360, framewise=True, tools=["hover", "save"])
+    return hv.Overlay(layers).opts(**extra)
+
+
+def beam_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
+    """View 6: far-field intensity around the track, window edges and R_d(n) per window."""
+    y, x, img = vd.extra["image"]
+    kd = [hv.Dimension("y", label=vd.x_label), hv.Dimension("x", label=vd.y_label)]
+    image = hv.Image((y, x, img), kd, hv.Dimension("I", label="I/I₀"))
+    edges = vd.extra["window_edges"]
+    ex = [np.array([[e, x[0]], [e, x[-1]]]) for e in edges]
+    edge_path = hv.Path(ex, kd, label="window edges")
+    up = hv.Curve(vd.curves["+R_d(n)"], kd[0], kd[1], label="R_d(n)")
+    dn = hv.Curve(vd.curves["−R_d(n)"], kd[0], kd[1], label="R_d(n)")
+    if backend == "bokeh":
+        image = image.opts(cmap="Blues", colorbar=True, tools=["hover"])
+        edge_path = edge_path.opts(color="#555555", line_dash="dotted", line_width=1)
+        up = up.opts(color="#EE6677", line_width=2.5)
+        dn = dn.opts(color="#EE6677", line_width=2.5)
+        extra = dict(responsive=True, min_height=420, framewise=True, tools=["save"],
+                     title="Beam intensity along the track, windows and R_d(n)")
+    else:
+        image = image.opts(cmap="Blues", colorbar=True)
+        edge_path = edge_path.opts(color="#555555", linestyle=":")
+        up = up.opts(color="#EE6677", linewidth=2)
+        dn = dn.opts(color="#EE6677", linewidth=2)
+        extra = dict(title="Beam intensity along the track, windows and R_d(n)")
+    return hv.Overlay([image, edge_path, up, dn]).opts(**extra)

@@ -1,0 +1,399 @@
+"""Monte Carlo scheduling for the dashboard (no GUI import).
+
+* ONE process pool per server process (``os.cpu_count()`` workers, created lazily) shared by all
+  sessions: the global limit on MC worker processes.
+* A per-session queue of jobs (one job = one batch of trials of one sweep point); the scheduler
+  hands free workers to sessions round-robin, so several sessions share the machine fairly.
+* Cancellation: a restart or a closed session drops its queued jobs at once, cancels futures
+  that have not started, and flips the session's slot in a shared-memory array that running jobs
+  poll between Monte Carlo blocks (``montecarlo.run(..., cancel=...)``), so stale work stops
+  within one block.
+* Reproducibility: the seed of batch b of a point is derived from (MC seed, point scenario, b)
+  with numpy SeedSequence, and a point's displayed counts are the sum of its *contiguous*
+  completed batches 0..k−1 — the same share link and seed show the same points.
+
+``LINKACQ_MC`` selects the run function as ``module:function`` (default
+``linkacq.montecarlo:run``; ``fake`` = :func:`app.fakemc.run`, a stand-in for tests).
+``LINKACQ_DASK`` (set by ``linkacq serve --dask ADDR``) runs the jobs on a Dask cluster instead
+of the local pool (queued jobs are still cancelled at once; running ones finish their batch).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import multiprocessing as mp
+import os
+import queue
+import threading
+import zlib
+from collections import deque
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+DEFAULT_RUN = "linkacq.montecarlo:run"
+N_SLOTS = 4096
+#: Trials of the first batch of every point (one MC block): first points appear quickly.
+FIRST_BATCH = 1000
+MAX_BATCHES = 20
+
+_CANCEL = None  # shared-memory epochs, one per session slot (set in workers by the initializer)
+
+
+def _init_worker(arr) -> None:
+    global _CANCEL
+    _CANCEL = arr
+
+
+def run_path() -> str:
+    p = os.environ.get("LINKACQ_MC", DEFAULT_RUN)
+    return "app.fakemc:run" if p == "fake" else p
+
+
+def resolve_run(path: str) -> Callable:
+    mod, _, fn = path.partition(":")
+    return getattr(importlib.import_module(mod), fn or "run")
+
+
+def mc_available(path: str | None = None) -> str | None:
+    """None if the run function imports, else the reason (shown in the UI)."""
+    try:
+        resolve_run(path or run_path())
+        return None
+    except Exception as exc:  # ImportError, AttributeError
+        return f"Monte Carlo unavailable ({type(exc).__name__}: {exc})"
+
+
+def run_job(path: str, spec: dict, trials: int, seed: int, slot: int | None, epoch: int) -> dict:
+    """Worker side of one job: one ``run(scenario, trials, seed)`` with the slot's cancel flag."""
+    from linkacq.scenario import Scenario
+
+    run = resolve_run(path)
+    arr = _CANCEL
+    cancel = (lambda: arr[slot] != epoch) if (arr is not None and slot is not None) else None
+    if cancel is not None and cancel():
+        return {"cancelled": True, "failures": 0, "trials": 0, "outside": 0}
+    res = run(Scenario.from_spec(spec), int(trials), int(seed), executor="serial", cancel=cancel)
+    return {"cancelled": bool(getattr(res, "cancelled", False)), "failures": int(res.failures),
+            "trials": int(res.trials), "outside": int(getattr(res, "outside_scan", 0) or 0)}
+
+
+def batch_seed(seed: int, spec_json: str, batch: int) -> int:
+    """Seed of one batch: SeedSequence of (MC seed, point scenario, batch index) → 63-bit int."""
+    ss = np.random.SeedSequence([int(seed), zlib.crc32(spec_json.encode()), int(batch)])
+    a, b = ss.generate_state(2, np.uint32)
+    return int((int(a) << 31) ^ int(b))
+
+
+def wilson(failures: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion."""
+    if trials <= 0:
+        return 0.0, 1.0
+    p = failures / trials
+    den = 1.0 + z * z / trials
+    c = (p + z * z / (2 * trials)) / den
+    h = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / den
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+@dataclass
+class Job:
+    session: "MCSession"
+    generation: int
+    key: str          # point key (spec JSON)
+    batch: int
+    spec: dict
+    trials: int
+    seed: int
+
+
+@dataclass
+class PointCounts:
+    batches: dict = field(default_factory=dict)   # batch index → (failures, trials, outside)
+
+    def contiguous(self) -> tuple[int, int, int, int]:
+        f = n = o = k = 0
+        while k in self.batches:
+            bf, bn, bo = self.batches[k]
+            f, n, o, k = f + bf, n + bn, o + bo, k + 1
+        return f, n, o, k
+
+
+class Scheduler:
+    """The server-wide MC scheduler: one pool, per-session queues, round-robin dispatch."""
+
+    def __init__(self, max_workers: int | None = None,
+                 executor_factory: Callable[[], Executor] | None = None, run: str | None = None):
+        self.max_workers = max_workers or os.cpu_count() or 1
+        self._factory = executor_factory
+        self.run_path = run or run_path()
+        self._executor: Executor | None = None
+        self._lock = threading.RLock()
+        self._sessions: dict[int, MCSession] = {}
+        self._rr: deque[MCSession] = deque()
+        self._in_flight: dict[Future, Job] = {}
+        self._free_slots = list(range(N_SLOTS - 1, -1, -1))
+        self._events: queue.Queue = queue.Queue()
+        self._thread: threading.Thread | None = None
+        self._cancel_arr = None
+        self.completed_jobs = 0
+
+    # --- resources (lazy) ---------------------------------------------------------------
+    def _ensure(self) -> Executor:
+        if self._executor is None:
+            if self._factory is not None:
+                self._executor = self._factory()
+                self._cancel_arr = mp.RawArray("q", N_SLOTS)
+                _init_worker(self._cancel_arr)  # same-process executors (threads)
+            elif os.environ.get("LINKACQ_DASK"):
+                from distributed import Client
+
+                self._executor = Client(os.environ["LINKACQ_DASK"]).get_executor()
+                self._cancel_arr = None
+            else:
+                ctx = mp.get_context("forkserver")
+                ctx.set_forkserver_preload(["numpy", "scipy.special", "linkacq.scenario",
+                                            "app.scheduler"])
+                self._cancel_arr = ctx.RawArray("q", N_SLOTS)
+                self._executor = ProcessPoolExecutor(self.max_workers, mp_context=ctx,
+                                                     initializer=_init_worker,
+                                                     initargs=(self._cancel_arr,))
+            self._thread = threading.Thread(target=self._loop, name="linkacq-mc-dispatch",
+                                            daemon=True)
+            self._thread.start()
+        return self._executor
+
+    def warm_up(self) -> None:
+        """Start the pool's workers now (imports cost seconds), not at the first change."""
+        ex = self._ensure()
+        for _ in range(self.max_workers):
+            ex.submit(int, 0)
+
+    # --- sessions -----------------------------------------------------------------------
+    def open_session(self, on_update: Callable[[], None] | None = None) -> "MCSession":
+        with self._lock:
+            self._ensure()
+            slot = self._free_slots.pop()
+            epoch = int(self._cancel_arr[slot]) if self._cancel_arr is not None else 0
+            s = MCSession(self, slot, epoch, on_update)
+            self._sessions[id(s)] = s
+            return s
+
+    def _close(self, s: "MCSession") -> None:
+        with self._lock:
+            if self._sessions.pop(id(s), None) is not None:
+                self._free_slots.append(s.slot)
+            if s in self._rr:
+                self._rr.remove(s)
+
+    def _set_epoch(self, slot: int, epoch: int) -> None:
+        if self._cancel_arr is not None:
+            self._cancel_arr[slot] = epoch
+
+    def _enqueue(self, s: "MCSession") -> None:
+        with self._lock:
+            if s.queue and s not in self._rr:
+                self._rr.append(s)
+        self._events.put("dispatch")
+
+    def _cancel_futures(self, s: "MCSession") -> None:
+        with self._lock:
+            for fut, job in list(self._in_flight.items()):
+                if job.session is s:
+                    fut.cancel()  # queued in the executor: dropped; running: polls the epoch
+
+    # --- dispatch loop (one daemon thread per server) -----------------------------------
+    def _loop(self) -> None:
+        while True:
+            ev = self._events.get()
+            if ev == "stop":
+                return
+            if isinstance(ev, tuple):
+                self._finish(*ev)
+            self._dispatch()
+
+    def _dispatch(self) -> None:
+        with self._lock:
+            while len(self._in_flight) < self.max_workers and self._rr:
+                s = self._rr.popleft()
+                if not s.queue:
+                    continue
+                job = s.queue.popleft()
+                if s.queue:
+                    self._rr.append(s)
+                slot = s.slot if self._cancel_arr is not None else None
+                fut = self._executor.submit(run_job, self.run_path, job.spec, job.trials,
+                                            job.seed, slot, job.generation)
+                self._in_flight[fut] = job
+                fut.add_done_callback(lambda f: self._events.put((f,)))
+
+    def _finish(self, fut: Future) -> None:
+        with self._lock:
+            job = self._in_flight.pop(fut, None)
+        if job is None:
+            return
+        self.completed_jobs += 1
+        if fut.cancelled():
+            return
+        exc = fut.exception()
+        job.session._deliver(job, None if exc else fut.result(), exc)
+
+    # --- introspection / shutdown -----------------------------------------------------------
+    def stats(self) -> dict:
+        with self._lock:
+            return {"sessions": len(self._sessions), "in_flight": len(self._in_flight),
+                    "queued": sum(len(s.queue) for s in self._sessions.values()),
+                    "max_workers": self.max_workers, "completed_jobs": self.completed_jobs,
+                    "pool_started": self._executor is not None}
+
+    def shutdown(self) -> None:
+        with self._lock:
+            for s in list(self._sessions.values()):
+                s.close()
+            ex, self._executor = self._executor, None
+        if self._thread is not None:
+            self._events.put("stop")
+            self._thread.join(timeout=5)
+            self._thread = None
+        if ex is not None:
+            ex.shutdown(wait=False, cancel_futures=True)
+
+
+class MCSession:
+    """One dashboard session's MC work: the visible view's points, refined batch by batch."""
+
+    def __init__(self, scheduler: Scheduler, slot: int, epoch: int,
+                 on_update: Callable[[], None] | None):
+        self.scheduler = scheduler
+        self.slot = slot
+        self.generation = epoch
+        self.on_update = on_update
+        self.queue: deque[Job] = deque()
+        self.points: list[tuple[str, float, str]] = []  # (key, x, label)
+        self.counts: dict[tuple[str, int], PointCounts] = {}
+        self.seed = 0
+        self.planned = 0
+        self.errors: list[str] = []
+        self.closed = False
+        self._lock = threading.Lock()
+
+    def start(self, points: list[tuple[float, dict]], trials: int, seed: int,
+              max_batches: int = MAX_BATCHES, first_batch: int = FIRST_BATCH,
+              labels: list[str] | None = None) -> None:
+        """Replace this session's work by `points` ((x, scenario spec) pairs)."""
+        import json
+
+        if self.closed:
+            return
+        self.cancel()
+        with self._lock:
+            self.seed = int(seed)
+            self.errors = []
+            self.points = []
+            jobs_by_batch = []
+            for i, (x, spec) in enumerate(points):
+                key = json.dumps(spec, sort_keys=True)
+                self.points.append((key, float(x), labels[i] if labels else ""))
+                pc = self.counts.setdefault((key, self.seed), PointCounts())
+                for b in range(max_batches):
+                    if b in pc.batches:
+                        continue
+                    n = min(first_batch, trials) if b == 0 else int(trials)
+                    jobs_by_batch.append((b, i, Job(self, self.generation, key, b, spec, n,
+                                                    batch_seed(self.seed, key, b))))
+            # batch-major: every point gets its first batch before any gets a second
+            jobs_by_batch.sort(key=lambda t: (t[0], t[1]))
+            self.queue.extend(j for _, _, j in jobs_by_batch)
+            self.planned = len(self.points) * max_batches
+        self.scheduler._enqueue(self)
+        self._notify()
+
+    def cancel(self) -> None:
+        """Drop queued jobs, cancel pending futures, make running ones stop at their next block."""
+        with self._lock:
+            self.generation += 1
+            self.queue.clear()
+        self.scheduler._set_epoch(self.slot, self.generation)
+        self.scheduler._cancel_futures(self)
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.cancel()
+        self.closed = True
+        self.on_update = None
+        self.scheduler._close(self)
+
+    def _deliver(self, job: Job, result: dict | None, exc: BaseException | None) -> None:
+        if self.closed:
+            return
+        if exc is not None:
+            with self._lock:
+                msg = f"Monte Carlo batch failed: {type(exc).__name__}: {exc}"
+                if msg not in self.errors:
+                    self.errors.append(msg)
+            self._notify()
+            return
+        if result["cancelled"]:
+            return  # partial counts of a stale batch are never mixed in
+        with self._lock:
+            seed = self.seed if job.generation == self.generation else None
+            # a complete batch is valid for its (point, seed, batch) whatever the generation
+            for (key, s), pc in self.counts.items():
+                if key == job.key and batch_seed(s, key, job.batch) == job.seed:
+                    pc.batches[job.batch] = (result["failures"], result["trials"],
+                                             result["outside"])
+                    break
+        if seed is not None:
+            self._notify()
+
+    def _notify(self) -> None:
+        cb = self.on_update
+        if cb is not None:
+            try:
+                cb()
+            except Exception:  # a UI callback must never kill the dispatcher
+                pass
+
+    def results(self) -> list[dict]:
+        """Current points: x, p_fail, Wilson 95 % interval, trials, failures, outside, batches."""
+        out = []
+        with self._lock:
+            for key, x, label in self.points:
+                pc = self.counts.get((key, self.seed))
+                if pc is None:
+                    continue
+                f, n, o, k = pc.contiguous()
+                if n == 0:
+                    continue
+                lo, hi = wilson(f, n)
+                out.append({"x": x, "p_fail": f / n, "ci_low": lo, "ci_high": hi, "trials": n,
+                            "failures": f, "outside": o, "batches": k, "label": label})
+        return out
+
+    def progress(self) -> tuple[int, int]:
+        with self._lock:
+            done = sum(self.counts[(k, self.seed)].contiguous()[3] for k, _, _ in self.points
+                       if (k, self.seed) in self.counts)
+            return min(done, self.planned), self.planned
+
+    @property
+    def busy(self) -> bool:
+        d, t = self.progress()
+        return d < t
+
+
+_SCHEDULER: Scheduler | None = None
+_SCHEDULER_LOCK = threading.Lock()
+
+
+def get_scheduler() -> Scheduler:
+    """The server-wide scheduler (created on first use)."""
+    global _SCHEDULER
+    with _SCHEDULER_LOCK:
+        if _SCHEDULER is None:
+            _SCHEDULER = Scheduler()
+        return _SCHEDULER

@@ -1,0 +1,33 @@
+"""``/stats``: the server's Monte Carlo scheduler and process figures, as JSON text.
+
+Used by the leak test (sessions opened and closed must leave no jobs or threads behind) and
+handy for operators. Exposes counts only, no scenario data.
+"""
+
+import json
+import os
+import threading
+
+import panel as pn
+
+from app import scheduler
+
+
+def snapshot() -> dict:
+    s = scheduler.get_scheduler().stats()
+    s["threads"] = threading.active_count()
+    try:
+        import psutil
+
+        proc = psutil.Process(os.getpid())
+        s["rss_mb"] = round(proc.memory_info().rss / 2**20, 1)
+        s["children"] = len(proc.children(recursive=True))
+    except Exception:
+        pass
+    s["sessions_served"] = len(pn.state.session_info.get("sessions", {}))
+    return s
+
+
+if __name__.startswith("bokeh_app"):
+    pn.pane.Str(json.dumps(snapshot(), sort_keys=True), css_classes=["stats"]).servable(
+        title="linkacq stats")
