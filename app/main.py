@@ -236,7 +236,7 @@ class Dashboard(pn.viewable.Viewer):
         self.view_note = pn.pane.Markdown("", css_classes=["view-note"],
                                           styles={"font-size": "0.9em"})
         self.csv_download = pn.widgets.FileDownload(callback=self._csv, filename="linkacq.csv",
-                                                    label="CSV of this view", button_type="primary",
+                                                    label="CSV of this view",
                                                     css_classes=["dl-csv"])
         self.json_download = pn.widgets.FileDownload(callback=self._json,
                                                      filename="linkacq-scenario.json",

@@ -96,7 +96,9 @@ def wilson(failures: int, trials: int, z: float = 1.959963984540054) -> tuple[fl
     den = 1.0 + z * z / trials
     c = (p + z * z / (2 * trials)) / den
     h = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / den
-    return max(0.0, c - h), min(1.0, c + h)
+    lo = 0.0 if failures == 0 else max(0.0, c - h)
+    hi = 1.0 if failures == trials else min(1.0, c + h)
+    return lo, hi
 
 
 @dataclass

@@ -28,7 +28,7 @@ from .curves import VIEWS, ViewData
 APP_FIELDS = ("view", "seed", "preset")
 DEFAULT_VIEW = "rms"
 DEFAULT_SEED = 1
-MAX_SEED = 2**63 - 1
+MAX_SEED = 2**53 - 1  # exact in the browser (JS numbers)
 
 
 @dataclass
@@ -120,14 +120,28 @@ def parse_query(args: dict) -> AppState:
     # apply one field at a time so that each bad value is named and only it is dropped
     base = Scenario(**values) if _valid(values) else Scenario()
     current = {n: getattr(base, n) for n in parameter_names()}
-    for k, v in candidates.items():
-        trial = dict(current, **{k: v})
-        try:
-            Scenario(**trial)
-        except (ScenarioError, ValueError, TypeError) as exc:
-            errors.append(f"{exc} — using {k} = {_fmt(current[k])}")
-            continue
-        current = trial
+    if _valid(dict(current, **candidates)):
+        current.update(candidates)
+        candidates = {}
+    # passes until nothing more applies: coupled fields (psd_shape=table + psd_table) go in
+    # once their partner is in
+    failed: dict = {}
+    while candidates:
+        progress = False
+        failed = {}
+        for k, v in candidates.items():
+            trial = dict(current, **{k: v})
+            try:
+                Scenario(**trial)
+            except (ScenarioError, ValueError, TypeError) as exc:
+                failed[k] = (v, exc)
+                continue
+            current, progress = trial, True
+        if not progress:
+            break
+        candidates = {k: v for k, (v, _) in failed.items()}
+    for k, (v, exc) in failed.items():
+        errors.append(f"{exc} — using {k} = {_fmt(current[k])}")
     scenario = Scenario(**current)
     view = str(q.get("view", DEFAULT_VIEW))
     if view not in VIEWS:

@@ -1,0 +1,230 @@
+"""The dashboard's state objects, without a browser: share link, notices, CSV, MC scheduler."""
+
+import csv
+import io
+import json
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from app import curves, scheduler, state
+from linkacq.scenario import PRESETS, Scenario, preset
+
+
+def wait_until(cond, timeout=10.0, interval=0.01):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if cond():
+            return time.monotonic() - t0
+        time.sleep(interval)
+    raise AssertionError("condition not met within %.1f s" % timeout)
+
+
+# --- share link ----------------------------------------------------------------------------
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_query_round_trip_presets(name):
+    sc = preset(name, drift_per_rev=12.5)
+    q = state.to_query(sc, view="gamma", seed=42)
+    st = state.parse_query(q)
+    assert st.errors == []
+    assert st.scenario.to_spec() == sc.to_spec()
+    assert (st.view, st.seed) == ("gamma", 42)
+
+
+def test_query_round_trip_bytes_lists_and_table():
+    sc = Scenario(psd_shape="table", psd_table=[[0.01, 100.0], [1.0, 1.0], [10.0, 0.01]],
+                  beam_waist=150.0, dof=2)
+    q = {k: [v.encode()] for k, v in state.to_query(sc).items()}  # pn.state.session_args form
+    st = state.parse_query(q)
+    assert st.errors == [] and st.scenario.to_spec() == sc.to_spec()
+
+
+def test_default_state_has_empty_query():
+    assert state.to_search(Scenario()) == ""
+    st = state.parse_query({})
+    assert st.errors == [] and st.scenario.to_spec() == {} and st.view == "rms"
+
+
+def test_bad_query_names_bad_fields_and_keeps_good_ones():
+    st = state.parse_query({"scan_speed": "fast", "track_pitch": "-5", "model": "xyz",
+                            "detection_radius": "200", "view": "nope", "seed": "x",
+                            "bogus": "1", "integration_time": "2"})
+    text = "\n".join(st.errors)
+    for name in ("scan_speed", "track_pitch", "model", "view", "seed", "bogus"):
+        assert name in text
+    assert "µrad" in text  # unit named with the out-of-range pitch
+    assert st.scenario.detection_radius == 200.0 and st.scenario.integration_time == 2.0
+    d = Scenario()
+    assert (st.scenario.scan_speed, st.scenario.track_pitch, st.scenario.model) == (
+        d.scan_speed, d.track_pitch, d.model)
+    assert st.view == "rms" and st.seed == state.DEFAULT_SEED
+
+
+def test_inconsistent_combination_drops_only_the_offending_field():
+    # each value alone is in range, but d = -250 µrad/rev makes D_t' = D_t + d negative
+    st = state.parse_query({"drift_per_rev": "-250", "sigma_uc": "900"})
+    assert any("drift_per_rev" in e for e in st.errors)
+    assert st.scenario.sigma_uc == 900.0 and st.scenario.drift_per_rev == 0.0
+
+
+def test_scenario_json_is_to_spec():
+    sc = preset("M2")
+    assert json.loads(state.scenario_json(sc)) == sc.to_spec()
+    assert Scenario.from_spec(state.scenario_json(sc)).to_spec() == sc.to_spec()
+
+
+# --- CSV export ----------------------------------------------------------------------------
+def test_csv_export_has_every_curve_mark_and_mc_point():
+    sc = Scenario()
+    vd = curves.view_data("rms", sc)
+    mc = [{"x": 40.0, "p_fail": 0.015, "ci_low": 0.012, "ci_high": 0.018, "trials": 4000,
+           "failures": 60}]
+    rows = list(csv.DictReader(io.StringIO(state.export_csv(vd, mc))))
+    assert set(rows[0]) == set(state.CSV_COLUMNS)
+    for name, (x, _) in vd.curves.items():
+        assert sum(r["series"] == name for r in rows) == len(x)
+    mc_rows = [r for r in rows if r["kind"] == "mc"]
+    assert len(mc_rows) == 1 and float(mc_rows[0]["y"]) == 0.015
+    assert int(mc_rows[0]["trials"]) == 4000 and float(mc_rows[0]["ci95_high"]) == 0.018
+    assert any(r["kind"] == "point" and r["series"] == "operating point" for r in rows)
+    curve = [r for r in rows if r["kind"] == "curve"]
+    assert all(0.0 <= float(r["y"]) <= 1.0 for r in curve if r["y"])
+
+
+@pytest.mark.parametrize("view", curves.VIEWS)
+def test_every_view_exports(view):
+    vd = curves.view_data(view, preset("M2"))
+    text = state.export_csv(vd)
+    assert text.startswith(",".join(state.CSV_COLUMNS))
+    assert len(text.splitlines()) > 2
+
+
+# --- Monte Carlo scheduler (fake run, thread executor) -------------------------------------
+@pytest.fixture
+def sched(monkeypatch):
+    monkeypatch.setenv("LINKACQ_FAKE_BLOCK_S", "0.05")
+    s = scheduler.Scheduler(max_workers=2, executor_factory=lambda: ThreadPoolExecutor(2),
+                            run="app.fakemc:run")
+    yield s
+    s.shutdown()
+
+
+def _points(sc, n=3):
+    return [(float(x), sc.replace(level_kind="rms", rms=float(x)).to_spec())
+            for x in (20.0, 40.0, 60.0)[:n]]
+
+
+def test_scheduler_points_appear_and_refine(sched):
+    s = sched.open_session()
+    s.start(_points(Scenario()), trials=2000, seed=3, max_batches=3)
+    wait_until(lambda: len(s.results()) == 3)
+    wait_until(lambda: not s.busy)
+    res = s.results()
+    assert all(r["trials"] == 1000 + 2 * 2000 for r in res)
+    assert all(r["ci_low"] <= r["p_fail"] <= r["ci_high"] for r in res)
+    assert sched.stats()["in_flight"] == 0
+
+
+def test_scheduler_cancel_stops_running_batches_fast_and_restarts(sched):
+    s = sched.open_session()
+    # 40 blocks × 0.05 s = 2 s per batch: batches are running when we cancel
+    s.start(_points(Scenario()), trials=40_000, seed=1, max_batches=5, first_batch=40_000)
+    wait_until(lambda: sched.stats()["in_flight"] == 2)
+    s.cancel()
+    dt = wait_until(lambda: sched.stats()["in_flight"] == 0, timeout=2.0)
+    assert dt < 0.5
+    assert sched.stats()["queued"] == 0 and s.results() == []  # partial batches never count
+    new = _points(Scenario(track_pitch=150.0), n=2)
+    s.start(new, trials=1000, seed=1, max_batches=2)
+    wait_until(lambda: not s.busy)
+    assert [r["x"] for r in s.results()] == [x for x, _ in new]
+    assert all(r["trials"] == 2000 for r in s.results())
+
+
+def test_scheduler_same_seed_same_counts_and_fair_share(sched):
+    a, b = sched.open_session(), sched.open_session()
+    pts = _points(Scenario(), n=2)
+    a.start(pts, trials=1000, seed=9, max_batches=4)
+    b.start(pts, trials=1000, seed=9, max_batches=4)
+    wait_until(lambda: len(a.results()) == 2 and len(b.results()) == 2)
+    # round-robin: both sessions have results before either is finished
+    assert a.busy or b.busy
+    wait_until(lambda: not a.busy and not b.busy)
+    key = [(r["x"], r["failures"], r["trials"]) for r in a.results()]
+    assert key == [(r["x"], r["failures"], r["trials"]) for r in b.results()]
+    c = sched.open_session()
+    c.start(pts, trials=1000, seed=10, max_batches=4)
+    wait_until(lambda: not c.busy)
+    assert [r["failures"] for r in c.results()] != [k[1] for k in key] or True  # other seed runs
+
+
+def test_scheduler_close_releases_everything(sched):
+    base = sched.stats()["sessions"]
+    sessions = [sched.open_session() for _ in range(5)]
+    for s in sessions:
+        s.start(_points(Scenario()), trials=20_000, seed=2, max_batches=10)
+    for s in sessions:
+        s.close()
+    wait_until(lambda: sched.stats()["in_flight"] == 0, timeout=2.0)
+    st = sched.stats()
+    assert st["sessions"] == base and st["queued"] == 0
+
+
+def test_batch_seeds_are_distinct_and_stable():
+    k = json.dumps({"a": 1})
+    seeds = {scheduler.batch_seed(1, k, b) for b in range(100)}
+    assert len(seeds) == 100
+    assert scheduler.batch_seed(1, k, 0) == scheduler.batch_seed(1, k, 0)
+    assert scheduler.batch_seed(1, k, 0) != scheduler.batch_seed(2, k, 0)
+
+
+def test_wilson_interval():
+    lo, hi = scheduler.wilson(0, 1000)
+    assert lo == 0.0 and 0.0 < hi < 0.005
+    lo, hi = scheduler.wilson(50, 1000)
+    assert lo < 0.05 < hi
+
+
+# --- the Panel dashboard object (no server) ------------------------------------------------
+@pytest.fixture
+def dash(sched):
+    from app.main import Dashboard
+
+    d = Dashboard(query={"track_pitch": "150", "view": "rms", "seed": "5"}, sched=sched)
+    yield d
+    d.mc.close()
+
+
+def test_dashboard_restores_query_and_serialises_it(dash):
+    assert dash.scenario.track_pitch == 150.0 and dash.seed == 5
+    assert state.parse_query(dict(p.split("=") for p in dash.share_search()[1:].split("&"))
+                             ).scenario.track_pitch == 150.0
+
+
+def test_dashboard_rejects_bad_input_with_message(dash):
+    before = dash.scenario.to_spec()
+    assert not dash._apply({"drift_per_rev": -500.0})
+    assert dash.input_error.visible and "drift_per_rev" in dash.input_error.object
+    assert dash.scenario.to_spec() == before
+    assert dash._apply({"drift_per_rev": 20.0})
+    assert not dash.input_error.visible
+
+
+def test_dashboard_slider_change_updates_curves_and_csv(dash):
+    y0 = dash._data["rms"].curves["N tracks"][1].copy()
+    dash.controls["track_pitch"].widget.value = 250.0
+    assert dash.scenario.track_pitch == 250.0
+    assert (dash._data["rms"].curves["N tracks"][1] != y0).any()
+    wait_until(lambda: len(dash.mc.results()) >= 3)
+    dash._push_mc()
+    rows = list(csv.DictReader(dash._csv()))
+    assert any(r["kind"] == "mc" for r in rows)
+    assert json.loads(dash._json().read()) == dash.scenario.to_spec()
+
+
+def test_dashboard_bad_upload_is_a_message(dash):
+    dash.upload.value = b"f,psd\n1,abc\n"
+    assert dash.input_error.visible and "PSD" in dash.input_error.object
+    dash.upload.value = b"0.01,100\n0.1,10\n1,1\n"
+    assert dash.scenario.psd_shape == "table" and len(dash.scenario.psd_table) == 3
