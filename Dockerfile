@@ -1,10 +1,10 @@
 # linkacq dashboard image: `linkacq serve` (Panel) on port 5006.
 #
 #   docker build -t linkacq .
-#   docker run --rm -p 5006:5006 linkacq            # -> http://localhost:5006/
+#   docker run --rm -p 5006:5006 linkacq            # -> http://localhost:5006/ (the app: /main)
 #
 # Behind a reverse proxy or on another host name, set the origin the browser sees:
-#   -e LINKACQ_ALLOW_WEBSOCKET_ORIGIN=dash.example.org     (comma/space separated list allowed)
+#   -e LINKACQ_ALLOW_WEBSOCKET_ORIGIN=dash.example.org     (comma-separated list allowed)
 # Optional basic auth (see docs/deploy.md):
 #   -e LINKACQ_BASIC_AUTH=/run/secrets/credentials.json -e LINKACQ_COOKIE_SECRET=...
 #
@@ -17,6 +17,7 @@ ENV DEBIAN_FRONTEND=noninteractive \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    PIP_DEFAULT_TIMEOUT=120 \
     VIRTUAL_ENV=/opt/linkacq \
     PATH=/opt/linkacq/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin
 
@@ -42,11 +43,13 @@ RUN --mount=type=secret,id=ca,required=false \
         find "$VIRTUAL_ENV"/lib/python3*/site-packages/$pkg -depth -type d -name tests -exec rm -rf {} +; \
     done
 
-# The project itself (.dockerignore lets only the package sources through).
+# The project itself (.dockerignore lets only the package sources through). Optional extras,
+# e.g. --build-arg LINKACQ_EXTRAS=dask for `linkacq serve --dask ADDR`.
+ARG LINKACQ_EXTRAS=
 COPY . /tmp/src
 RUN --mount=type=secret,id=ca,required=false \
     if [ -s /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi \
- && pip install --no-cache-dir /tmp/src \
+ && pip install --no-cache-dir "/tmp/src${LINKACQ_EXTRAS:+[$LINKACQ_EXTRAS]}" \
  && rm -rf /tmp/src \
  && linkacq --help >/dev/null
 
@@ -61,12 +64,12 @@ EXPOSE 5006
 HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
     CMD ["python3", "-c", "import sys, urllib.request; sys.exit(urllib.request.urlopen('http://127.0.0.1:5006/liveness', timeout=4).status != 200)"]
 
-# SIGINT is what the server handles as a clean shutdown (KeyboardInterrupt); tini -g passes it
-# to the whole process group, so a `panel serve` child process stops too.
+# `linkacq serve` takes SIGINT as KeyboardInterrupt and terminates its `panel serve` child, which
+# shuts down cleanly (exit 0, well under a second); tini as PID 1 forwards it and reaps zombies.
 STOPSIGNAL SIGINT
 
 # Extra arguments after the image name are appended to `linkacq serve`.
-ENTRYPOINT ["/usr/bin/tini", "-g", "--", "/bin/sh", "-c", "\
+ENTRYPOINT ["/usr/bin/tini", "--", "/bin/sh", "-c", "\
 set -- --address 0.0.0.0 --port 5006 \"$@\"; \
 for origin in $(echo \"$LINKACQ_ALLOW_WEBSOCKET_ORIGIN\" | tr ',' ' '); do \
   set -- \"$@\" --allow-websocket-origin \"$origin\"; \
