@@ -1,0 +1,692 @@
+"""Gaussian beam-jitter time series with a given spectrum.
+
+Two families of generators, both threading an explicit :class:`numpy.random.Generator`
+(no global RNG state anywhere):
+
+* :func:`timmer_koenig` — the seed's method (Sec. 5.1, Timmer & König 1995): Gaussian random
+  amplitude and phase in every frequency bin of a regular grid, inverse real FFT.  A whole,
+  uniformly sampled series; used by the whole-scan reference simulator and Fig. 6.
+* :class:`JitterSampler` — *exact* joint samples of ONE continuous stationary Gaussian process
+  at arbitrary (sorted) times, at a cost driven by the number of requested samples, not by the
+  time span in between.  This is what the fast, passage-local Monte Carlo needs: short blocks
+  around each passage of the beam near the target, separated by gaps of up to hundreds of
+  seconds, whose cross-block correlations (Sec. 4.1) must be those of the continuous process.
+
+and, for the LIM detection model (means of the radial jitter over integration windows):
+
+* :func:`window_mean_covariance` — exact covariance of two window means,
+* :func:`sample_window_means` — exact joint samples of window means.
+
+Units: time s, frequency Hz, jitter µrad, PSD µrad²/Hz (one-sided, see ``CONVENTIONS.md``).
+
+How :class:`JitterSampler` is exact
+-----------------------------------
+The spectrum is split into its independent components (``SumSpectrum.parts``); the components
+are sampled independently and summed, which is exact for a sum of independent processes.
+
+* **Lorentzian** components are Ornstein–Uhlenbeck processes (``C(τ) = σ² exp(−2π f_r|τ|)``,
+  Eq. 10), which are Markov: along the sorted times ``x₀ ~ N(0, σ²)``,
+  ``x_{i+1} = ρ_i x_i + sqrt(1 − ρ_i²) σ z_i`` with ``ρ_i = exp(−2π f_r (t_{i+1} − t_i))`` is
+  exact for any steps, gaps included.  Cost O(n).
+* **Band-limited** components (finite ``f_max``: BLWGN, PowerLaw, Tabulated; all of them are
+  merged into one band-limited process) are determined by their values on a uniform coarse
+  lattice ``jΔ`` with ``Δ = 1/(q f_max)`` (oversampling ``q = 4`` by default):
+
+  (a) the lattice values over each row's span are drawn by circulant embedding
+      (Dietrich–Newsam / Wood–Chan) of the Toeplitz covariance ``c_k = C(kΔ)``;
+  (b) they are interpolated to the requested times with the compact kernel
+      ``h(u) = sinc(u) · exp(β (sqrt(1 − (u/K)²) − 1))``, ``|u| < K`` (u in units of Δ), a
+      sinc windowed by the "exponential of semicircle" window (a close, cheap relative of the
+      Kaiser window).  For a process band-limited to ``f_max`` the untruncated reconstruction
+      ``x(t) = Σ_j x(jΔ) h_∞(t − jΔ)`` is exact whenever the kernel's Fourier transform is 1 on
+      ``[−f_max, f_max]`` and 0 beyond ``1/Δ − f_max``; the window makes the truncation to
+      ``2K`` taps an approximation with a *measured* error (below).
+
+  Error bound of the interpolation.  Write the reconstruction at time ``t`` of a unit phasor of
+  frequency ``f`` as ``e^{2πift}(1 + E_t(f))``.  Then for any two requested times the sampler's
+  covariance differs from ``C(s − t)`` by at most ``(2ε + ε²) σ²`` with
+  ``ε = max_{t, |f|<=f_max} |E_t(f)|``.  The constructor evaluates ``ε`` on a grid of offsets and
+  frequencies, picks the smallest ``K`` with ``2ε + ε² <= tol`` and stores the bound as
+  :attr:`JitterSampler.interpolation_error`.  With ``q = 4`` and ``tol = 1e-9``, ``K = 14``
+  (28 taps).  ``β = π K (1 − 2 f_max Δ)`` puts the window's main-lobe half width at the
+  distance from the sinc's cut-off ``1/(2Δ)`` to the passband edge.
+
+  Error of the embedding.  The coarse covariance of an oversampled band-limited process has a
+  spectral gap, and a spectrum with a jump (BLWGN, a hard ``f_high``) makes the circulant's
+  eigenvalues oscillate (Gibbs) around zero in the gap.  The embedding keeps the exact lags
+  ``|k| < n_c`` and tapers the free lags smoothly to zero (raised cosine), which lowers the
+  negative eigenvalues about fourfold; the circulant size ``M`` is doubled (from ``4 n_c``) until
+  the clipped negative share of the variance is at most ``embedding_tol`` or ``M`` reaches
+  ``max_embedding_factor · n_c``; the remaining negative eigenvalues are set to zero and their share is
+  recorded in :attr:`JitterSampler.embedding_error` (a bound on the absolute covariance error
+  of the coarse samples, in units of σ²; after interpolation it is amplified at most by the
+  square of the kernel's Lebesgue constant, ``lebesgue_constant`` ≈ 1.6).  For spectra that end continuously at ``f_max`` it is
+  ~1e-16; for BLWGN it decreases only like ~1/M (~1e-5 at the default cap ``M <= 16 n_c``, see the tests
+  and ``benchmarks/bench_noise.py``).
+
+  Cost per row: O(M log M) for the FFT, ``M`` growing linearly with the row's span (gaps
+  included) with a small constant (``Δ`` is 1 s for ``f_max = 0.25 Hz``), plus O(2K n) for the
+  interpolation.
+* Other components with infinite bandwidth cannot be sampled exactly: ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, List, Tuple
+
+import numpy as np
+from scipy import fft as sfft
+from scipy import special
+
+from .spectra import BLWGN, Lorentzian, PowerLaw, Spectrum, SumSpectrum, TabulatedSpectrum
+
+__all__ = [
+    "timmer_koenig",
+    "JitterSampler",
+    "window_mean_covariance",
+    "sample_window_means",
+    "spectrum_components",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+def _check_rng(rng: Any) -> np.random.Generator:
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__} "
+                         "(no global RNG is ever used: pass np.random.default_rng(seed))")
+    return rng
+
+
+def _positive(name: str, value: Any, unit: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r} is not a number: must be > 0 {unit}") from None
+    if not (math.isfinite(x) and x > 0.0):
+        raise ValueError(f"{name} = {x:g} {unit} is out of range: must be > 0 {unit} and finite")
+    return x
+
+
+def spectrum_components(spectrum: Spectrum) -> List[Spectrum]:
+    """Independent components of ``spectrum`` (``SumSpectrum.parts``, recursively flattened)."""
+    if not isinstance(spectrum, Spectrum):
+        raise ValueError(f"spectrum must be a linkacq.spectra.Spectrum, got {spectrum!r}")
+    if isinstance(spectrum, SumSpectrum):
+        out: List[Spectrum] = []
+        for p in spectrum.parts:
+            out.extend(spectrum_components(p))
+        return out
+    return [spectrum]
+
+
+# --------------------------------------------------------------------------------------------
+# Timmer & König (seed Sec. 5.1)
+# --------------------------------------------------------------------------------------------
+def timmer_koenig(spectrum: Spectrum, n: int, dt: float, rng: np.random.Generator,
+                  size: Any = (), pad: int = 2) -> np.ndarray:
+    """Gaussian time series with one-sided PSD ``S₁`` by the Timmer & König (1995) method.
+
+    A series of ``N >= pad·n`` samples (``N`` an FFT-friendly even length) is synthesised on the
+    frequency grid ``f_k = k/(N dt)``, ``k = 0 … N/2``: every bin gets independent N(0, 1) real
+    and imaginary parts (Gaussian amplitude, uniform phase) scaled so that its contribution to
+    the series variance is the spectrum's power *in that bin*, ``P_k = ∫_bin S₁ df`` (bins
+    ``[f_k − Δf/2, f_k + Δf/2]``, the DC bin ``[0, Δf/2]`` and the Nyquist bin
+    ``[f_N − Δf/2, f_N]`` are real-valued).  Hence the expected series variance is exactly
+    ``spectrum.variance(1/(2 dt))``, the power of the represented band; power above the Nyquist
+    frequency is dropped (not aliased).  The first ``n`` samples are returned, so the periodicity
+    of the FFT series (period ``N dt``) produces no wrap-around correlation within them.
+
+    Parameters
+    ----------
+    spectrum : Spectrum
+        One-sided, per-axis jitter PSD [µrad²/Hz].
+    n : int
+        Number of samples returned, ``>= 1``.
+    dt : float
+        Sampling step [s], ``> 0``.
+    rng : numpy.random.Generator
+        Source of randomness (the only one used).
+    size : int or tuple of int, optional
+        Leading batch shape (e.g. trials); default ``()``.
+    pad : int, optional
+        Oversize factor of the synthesised series, ``>= 1``; default 2.
+
+    Returns
+    -------
+    ndarray, shape ``size + (n,)``
+        Jitter [µrad], zero mean.
+    """
+    rng = _check_rng(rng)
+    if isinstance(n, bool) or int(n) != n or n < 1:
+        raise ValueError(f"n = {n!r} is out of range: must be an integer >= 1")
+    if isinstance(pad, bool) or int(pad) != pad or pad < 1:
+        raise ValueError(f"pad = {pad!r} is out of range: must be an integer >= 1")
+    n, pad = int(n), int(pad)
+    dt = _positive("dt", dt, "s")
+    size = (int(size),) if np.ndim(size) == 0 and size != () else tuple(int(s) for s in size)
+    big = sfft.next_fast_len(max(2, pad * n), real=True)
+    big += big % 2
+    df = 1.0 / (big * dt)
+    nf = big // 2 + 1
+    edges = np.concatenate([[0.0], (np.arange(nf - 1) + 0.5) * df, [0.5 / dt]])
+    power = np.diff(np.asarray(spectrum.variance(edges), dtype=float))
+    power = np.maximum(power, 0.0)
+    # interior bins: x_j gets sqrt(P)(a cos + b sin): X = (N/2) sqrt(P) (a − i b)
+    amp = np.empty(nf)
+    amp[1:-1] = 0.5 * big * np.sqrt(power[1:-1])
+    amp[[0, -1]] = big * np.sqrt(power[[0, -1]])
+    z = rng.standard_normal(size + (nf, 2))
+    spec = amp * (z[..., 0] - 1j * z[..., 1])
+    spec[..., 0] = amp[0] * z[..., 0, 0]
+    spec[..., -1] = amp[-1] * z[..., -1, 0]
+    return sfft.irfft(spec, n=big, axis=-1)[..., :n]
+
+
+# --------------------------------------------------------------------------------------------
+# interpolation kernel
+# --------------------------------------------------------------------------------------------
+def _kernel(u: np.ndarray, half_width: int, beta: float) -> np.ndarray:
+    """Windowed sinc ``sinc(u) exp(β(sqrt(1 − (u/K)²) − 1))`` for ``|u| < K``, else 0."""
+    x2 = (u / half_width) ** 2
+    win = np.exp(beta * (np.sqrt(np.maximum(1.0 - x2, 0.0)) - 1.0))
+    return np.where(x2 < 1.0, np.sinc(u) * win, 0.0)
+
+
+def _kernel_error(half_width: int, beta: float, band: float) -> float:
+    """``ε = max |E_t(f)|`` over offsets ``t/Δ ∈ [0, 1)`` and ``|f Δ| <= band`` (grid)."""
+    u0 = np.linspace(0.0, 1.0, 33)[:-1]
+    fr = np.linspace(0.0, band, 65)
+    taps = np.arange(-half_width + 1, half_width + 1)
+    d = u0[:, None] - taps[None, :]                              # t/Δ − j
+    w = _kernel(d, half_width, beta)                             # (offsets, taps)
+    ph = np.exp(-2j * np.pi * fr[:, None, None] * d[None, :, :])  # (f, offsets, taps)
+    resp = np.einsum("ot,fot->fo", w, ph)
+    return float(np.max(np.abs(resp - 1.0)))
+
+
+# --------------------------------------------------------------------------------------------
+# exact sampler
+# --------------------------------------------------------------------------------------------
+def _even_fast_len(m: int) -> int:
+    """Smallest even FFT-friendly length ``>= m``."""
+    m = sfft.next_fast_len(int(m))
+    while m % 2:
+        m = sfft.next_fast_len(m + 1)
+    return m
+
+
+def _bucket(n: int) -> int:
+    """``n`` rounded up to ``{8..15} · 2^p`` (at most 1/8 waste; few distinct embeddings)."""
+    n = max(int(n), 16)
+    p = max(0, n.bit_length() - 4)
+    return -(-n // (1 << p)) << p
+
+
+class _SumCovariance:
+    """Autocovariance of a list of band-limited components (callable on τ [s])."""
+
+    def __init__(self, parts: List[Spectrum]) -> None:
+        self.parts = parts
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        return sum(np.asarray(p.autocovariance(tau), dtype=float) for p in self.parts)
+
+
+class JitterSampler:
+    """Exact joint samples of one stationary zero-mean Gaussian process (one axis) at arbitrary times.
+
+    See the module docstring for the method and its error bounds.
+
+    Parameters
+    ----------
+    spectrum : Spectrum
+        One-sided per-axis PSD [µrad²/Hz].  Components (``SumSpectrum.parts``) must be
+        :class:`~linkacq.spectra.Lorentzian` or have a finite ``f_max``.
+    dt_hint : float, optional
+        Typical step [s] of the requested times.  If given, the coarse lattice step ``Δ`` is
+        lowered to the nearest value ``<= 1/(q f_max)`` that is commensurate with it (``dt_hint``
+        a multiple of ``Δ`` or ``Δ`` a multiple of ``dt_hint``), so that requested times on a
+        common grid fall on lattice points more often.  Never changes the statistics.
+    tol : float, optional
+        Target bound on the interpolation's covariance error, relative to σ²; default 1e-9.
+    oversampling : float, optional
+        ``q = 1/(Δ f_max)``, ``> 2``; default 4.
+    embedding_tol : float, optional
+        Target share of clipped (negative) circulant eigenvalues; default 1e-6.
+    max_embedding_factor : int, optional
+        Largest circulant size tried before clipping, as a multiple of the lattice span
+        ``n_c``: ``M <= max_embedding_factor · n_c``; default 16 (``M`` starts at ``max(4 n_c, 1024)``, and
+        may always grow to 4096).
+
+    Attributes
+    ----------
+    variance : float
+        Process variance σ² [µrad²].
+    step : float or None
+        Coarse lattice step Δ [s] (``None`` without band-limited component).
+    half_width : int
+        Kernel half width ``K`` [lattice steps] (taps per sample: ``2K``).
+    interpolation_error : float
+        Measured bound ``2ε + ε²`` on the interpolation's covariance error / σ².
+    embedding_error : float
+        Largest clipped negative-eigenvalue share of the variance met so far (0 if none).
+    lebesgue_constant : float
+        ``L = max_t Σ_j |h(t − jΔ)|`` of the kernel: the sampler's covariance error is at most
+        ``(interpolation_error + L² · embedding_error) · σ²`` (plus the error of the spectrum's
+        own ``autocovariance``, ~1e-6 σ² where it is numerical).
+    """
+
+    def __init__(self, spectrum: Spectrum, dt_hint: float | None = None, tol: float = 1e-9, *,
+                 oversampling: float = 4.0, embedding_tol: float = 1e-6,
+                 max_embedding_factor: int = 16) -> None:
+        comps = spectrum_components(spectrum)
+        self.spectrum = spectrum
+        self.tol = _positive("tol", tol, "")
+        q = _positive("oversampling", oversampling, "")
+        if q <= 2.0:
+            raise ValueError(f"oversampling = {q:g} is out of range: must be > 2")
+        self.embedding_tol = _positive("embedding_tol", embedding_tol, "")
+        self.max_embedding_factor = max(4, int(max_embedding_factor))
+        self._ou: List[Tuple[float, float]] = []          # (σ, 2π f_r)
+        band: List[Spectrum] = []
+        for c in comps:
+            if float(c.variance()) == 0.0:
+                continue
+            if isinstance(c, Lorentzian):
+                self._ou.append((math.sqrt(float(c.variance())), 2.0 * math.pi * c.f_rolloff))
+            elif math.isfinite(c.f_max):
+                band.append(c)
+            else:
+                raise ValueError(
+                    f"cannot sample {type(c).__name__} exactly: its spectrum never vanishes "
+                    "(f_max = inf) and it is not a Lorentzian (Ornstein–Uhlenbeck); give it an "
+                    "upper cut-off frequency")
+        self.variance = float(sum(s * s for s, _ in self._ou) + sum(float(c.variance()) for c in band))
+        self.embedding_error = 0.0
+        self._embeddings: Dict[int, Tuple[np.ndarray, float]] = {}
+        self.step = None
+        self.half_width = 0
+        self.interpolation_error = 0.0
+        self.lebesgue_constant = 1.0
+        self._band_cov = None
+        if band:
+            f_max = max(c.f_max for c in band)
+            step = 1.0 / (q * f_max)
+            if dt_hint is not None:
+                dt_hint = _positive("dt_hint", dt_hint, "s")
+                step = dt_hint / math.ceil(dt_hint / step) if dt_hint >= step else \
+                    dt_hint * math.floor(step / dt_hint)
+            self.step = step
+            self._band_cov = _SumCovariance(band)
+            band_frac = f_max * step                      # passband edge in cycles/step (<1/2)
+            self._beta_coef = math.pi * (1.0 - 2.0 * band_frac)
+            for k in range(4, 65):
+                eps = _kernel_error(k, self._beta_coef * k, band_frac)
+                if 2.0 * eps + eps * eps <= self.tol or k == 64:
+                    break
+            self.half_width = k
+            self._beta = self._beta_coef * k
+            self.interpolation_error = 2.0 * eps + eps * eps
+            u0 = np.linspace(0.0, 1.0, 65)[:-1, None] - np.arange(-k + 1, k + 1)
+            self.lebesgue_constant = float(np.max(np.sum(np.abs(_kernel(u0, k, self._beta)), axis=1)))
+
+    # -- band-limited part ---------------------------------------------------------------------
+    def _embedding(self, n_c: int) -> Tuple[np.ndarray, float]:
+        """``(sqrt(λ/M), clipped share)`` of a circulant embedding exact for lags ``< n_c``."""
+        if n_c in self._embeddings:
+            return self._embeddings[n_c]
+        m = _even_fast_len(max(4 * n_c, 1024))
+        lag_c = np.empty(0)
+        while True:
+            k = np.arange(m // 2 + 1)
+            if lag_c.size < k.size:                       # lags are prefixes: extend only
+                lag_c = np.concatenate([lag_c, self._band_cov(k[lag_c.size:] * self.step)])
+            c = lag_c[:k.size]
+            x = np.clip((k - (n_c - 1)) / max(m // 2 - (n_c - 1), 1), 0.0, 1.0)
+            c = c * 0.5 * (1.0 + np.cos(np.pi * x))       # free lags tapered to zero
+            row = np.concatenate([c, c[-2:0:-1]])
+            lam = sfft.rfft(row).real
+            wt = np.full(lam.size, 2.0)
+            wt[0] = wt[-1] = 1.0
+            total = float(np.sum(wt * np.abs(lam)))
+            neg = float(-np.sum(wt * np.minimum(lam, 0.0))) / total if total > 0 else 0.0
+            if neg <= self.embedding_tol or 2 * m > max(self.max_embedding_factor * n_c, 4096):
+                break
+            m = _even_fast_len(2 * m)
+        full = np.concatenate([lam, lam[-2:0:-1]])
+        out = (np.sqrt(np.maximum(full, 0.0) / m), neg)
+        self._embeddings[n_c] = out
+        return out
+
+    def _coarse(self, n_rows: int, n_c: int, rng: np.random.Generator) -> np.ndarray:
+        """``(n_rows, n_c)`` exact lattice samples (two rows per complex FFT)."""
+        amp, neg = self._embedding(n_c)
+        self.embedding_error = max(self.embedding_error, neg)
+        m = amp.size
+        pairs = (n_rows + 1) // 2
+        out = np.empty((2 * pairs, n_c))
+        chunk = max(1, (1 << 23) // m)                    # ≈ 128 MB of complex work space
+        for s in range(0, pairs, chunk):
+            e = min(pairs, s + chunk)
+            z = rng.standard_normal((e - s, m, 2))
+            y = sfft.fft(amp * (z[..., 0] + 1j * z[..., 1]), axis=-1)[:, :n_c]
+            out[2 * s:2 * e:2] = y.real
+            out[2 * s + 1:2 * e:2] = y.imag
+        return out[:n_rows]
+
+    def _band(self, t: np.ndarray, rng: np.random.Generator, timing: Dict[str, float] | None
+              ) -> np.ndarray:
+        import time as _time
+
+        k_half = self.half_width
+        s = t / self.step
+        j0 = np.floor(s)
+        u = s - j0
+        j0 = j0.astype(np.int64)
+        lo = j0[:, :1] - k_half + 1                      # first lattice index per row
+        n_c = int(np.max(j0[:, -1:] - lo)) + k_half + 1
+        n_c = _bucket(n_c)                               # few distinct sizes: cached embeddings
+        t0 = _time.perf_counter()
+        coarse = self._coarse(t.shape[0], n_c, rng)
+        t1 = _time.perf_counter()
+        base = j0 - lo                                   # index of tap k = 0
+        taps = np.arange(-k_half + 1, k_half + 1)
+        sign = 1.0 - 2.0 * (taps & 1)
+        out = np.empty_like(t)
+        rows = max(1, (1 << 21) // max(1, t.shape[1] * taps.size))   # ≈ 16 MB per temporary
+        for r0 in range(0, t.shape[0], rows):
+            r1 = min(t.shape[0], r0 + rows)
+            uu = u[r0:r1, :, None]
+            d = uu - taps                                # (rows, n, 2K): distance in steps
+            win = np.exp(self._beta * (np.sqrt(np.maximum(1.0 - (d / k_half) ** 2, 0.0)) - 1.0))
+            # sinc(u − k) = (−1)^k sin(πu) / (π(u − k)); one sine per sample
+            with np.errstate(invalid="ignore", divide="ignore"):
+                w = (np.sin(np.pi * uu) * sign) / (np.pi * d)
+            w[d == 0.0] = 1.0
+            w *= win
+            idx = base[r0:r1, :, None] + taps
+            vals = np.take_along_axis(coarse[r0:r1], idx.reshape(r1 - r0, -1), axis=1)
+            out[r0:r1] = np.einsum("rnk,rnk->rn", w, vals.reshape(w.shape))
+        if timing is not None:
+            timing["fft"] = timing.get("fft", 0.0) + t1 - t0
+            timing["interpolation"] = timing.get("interpolation", 0.0) + _time.perf_counter() - t1
+        return out
+
+    # -- OU part -------------------------------------------------------------------------------
+    @staticmethod
+    def _ou_path(t: np.ndarray, sigma: float, rate: float, rng: np.random.Generator) -> np.ndarray:
+        z = rng.standard_normal(t.shape)
+        rho = np.exp(-rate * np.diff(t, axis=1))
+        innov = sigma * np.sqrt(-np.expm1(-2.0 * rate * np.diff(t, axis=1)))
+        out = np.empty_like(t)
+        out[:, 0] = sigma * z[:, 0]
+        for i in range(1, t.shape[1]):
+            out[:, i] = rho[:, i - 1] * out[:, i - 1] + innov[:, i - 1] * z[:, i]
+        return out
+
+    # -- public --------------------------------------------------------------------------------
+    def sample(self, times: Any, rng: np.random.Generator, *,
+               timing: Dict[str, float] | None = None) -> np.ndarray:
+        """Joint samples of the process at ``times``.
+
+        Parameters
+        ----------
+        times : array_like, shape (batch, n) or (n,)
+            Times [s], each row sorted ascending (duplicates give identical values).  Rows are
+            independent realisations; within a row the samples are jointly exact.
+        rng : numpy.random.Generator
+            Source of randomness (the only one used).
+        timing : dict, optional
+            If given, seconds spent in the lattice FFT (``"fft"``) and in the interpolation
+            (``"interpolation"``) are added to it (for benchmarks).
+
+        Returns
+        -------
+        ndarray, same shape as ``times``
+            Jitter [µrad].
+        """
+        rng = _check_rng(rng)
+        t = np.asarray(times, dtype=float)
+        one_d = t.ndim == 1
+        if one_d:
+            t = t[None, :]
+        if t.ndim != 2:
+            raise ValueError(f"times must have shape (batch, n) or (n,), got {t.shape}")
+        if not np.all(np.isfinite(t)):
+            raise ValueError("times must be finite [s]")
+        if t.shape[1] > 1 and np.any(np.diff(t, axis=1) < 0):
+            r = int(np.flatnonzero(np.any(np.diff(t, axis=1) < 0, axis=1))[0])
+            raise ValueError(f"times row {r} is not sorted ascending")
+        out = np.zeros_like(t)
+        if t.size == 0:
+            return out[0] if one_d else out
+        if self._band_cov is not None:
+            out += self._band(t, rng, timing)
+        for sigma, rate in self._ou:
+            out += self._ou_path(t, sigma, rate, rng)
+        return out[0] if one_d else out
+
+    def implied_covariance(self, times: Any) -> np.ndarray:
+        """Covariance matrix [µrad²] that :meth:`sample` realises at the times of one row.
+
+        Computed deterministically from the coarse lattice covariance actually used (the
+        clipped circulant) and the kernel weights; the OU part is exact (its ``C(τ)``).
+        Compare with ``spectrum.autocovariance(t_i − t_j)``.
+        """
+        t = np.asarray(times, dtype=float).ravel()
+        cov = np.zeros((t.size, t.size))
+        for sigma, rate in self._ou:
+            cov += sigma * sigma * np.exp(-rate * np.abs(t[:, None] - t[None, :]))
+        if self._band_cov is None:
+            return cov
+        k_half = self.half_width
+        s = t / self.step
+        j0 = np.floor(s).astype(np.int64)
+        lo = j0[0] - k_half + 1
+        n_c = int(j0[-1] - lo) + k_half + 1
+        n_c = _bucket(n_c)
+        amp, neg = self._embedding(n_c)
+        self.embedding_error = max(self.embedding_error, neg)
+        lag_cov = sfft.ifft(amp ** 2 * amp.size).real[:n_c]      # realised c_k after clipping
+        taps = np.arange(-k_half + 1, k_half + 1)
+        idx = (j0 - lo)[:, None] + taps[None, :]
+        wts = _kernel(s[:, None] - (j0[:, None] + taps[None, :]), k_half, self._beta)
+        weights = np.zeros((t.size, n_c))
+        np.add.at(weights, (np.repeat(np.arange(t.size), taps.size), idx.ravel()), wts.ravel())
+        toep = lag_cov[np.abs(np.arange(n_c)[:, None] - np.arange(n_c)[None, :])]
+        return cov + weights @ toep @ weights.T
+
+
+# --------------------------------------------------------------------------------------------
+# window means (LIM)
+# --------------------------------------------------------------------------------------------
+def _e2(x: np.ndarray) -> np.ndarray:
+    """``e^{−x} − 1 + x`` accurate for all x >= 0."""
+    small = x < 0.1
+    xs = np.where(small, x, 0.0)
+    series = xs * xs * (0.5 - xs * (1 / 6 - xs * (1 / 24 - xs * (1 / 120 - xs * (1 / 720 - xs / 5040)))))
+    return np.where(small, series, x + np.expm1(-np.where(small, 1.0, x)))
+
+
+def _wmc_lorentzian(sp: Lorentzian, w: float, lag: np.ndarray) -> np.ndarray:
+    # D(τ) = σ²/a² E(aτ), E(x) = e^{−x} − 1 + x, a = 2π f_r
+    var = float(sp.variance())
+    a = 2.0 * math.pi * sp.f_rolloff
+    aw = a * w
+    near = var / aw**2 * (_e2(a * (lag + w)) - 2.0 * _e2(a * lag) + _e2(a * np.abs(lag - w)))
+    far = var * np.exp(-a * lag) * (2.0 * np.sinh(0.5 * aw) / aw) ** 2
+    return np.where(lag >= w, far, near)
+
+
+def _wmc_blwgn(sp: BLWGN, w: float, lag: np.ndarray) -> np.ndarray:
+    # C = σ² sin(bτ)/(bτ), D(τ) = σ²/b² Φ(bτ), Φ(x) = x Si(x) + cos x − 1 = πx/2 + Φ̃(x)
+    var = float(sp.variance())
+    b = 2.0 * math.pi * sp.f_cut
+
+    def phi_t(x: np.ndarray) -> np.ndarray:
+        si, _ = special.sici(x)
+        return x * (si - 0.5 * np.pi) + np.cos(x) - 1.0
+
+    second = phi_t(b * (lag + w)) - 2.0 * phi_t(b * lag) + phi_t(b * np.abs(lag - w))
+    second += np.pi * b * np.maximum(w - lag, 0.0)
+    return var / (b * w) ** 2 * second
+
+
+def _filon(nodes: np.ndarray, vals: np.ndarray, lag: np.ndarray) -> np.ndarray:
+    """``∫ g(f) cos(2π f τ) df`` for piecewise-linear g (exact for the interpolant)."""
+    a, b = nodes[:-1, None], nodes[1:, None]
+    h = b - a
+    c = 0.5 * (a + b)
+    mean = 0.5 * (vals[:-1] + vals[1:])[:, None]
+    half_d = 0.5 * (vals[1:] - vals[:-1])[:, None]
+    flat = lag.ravel()
+    out = np.empty(flat.size)
+    step = max(1, 2_000_000 // nodes.size)
+    for s in range(0, flat.size, step):
+        t = flat[None, s:s + step]
+        x = np.pi * h * t
+        small = x < 0.05
+        xs = np.where(small, 1.0, x)
+        x2 = x * x
+        sinc = np.where(small, 1.0 - x2 * (1 / 6 - x2 / 120), np.sin(x) / xs)
+        j1 = np.where(small, x * (1 / 3 - x2 * (1 / 30 - x2 / 840)), (sinc - np.cos(x)) / xs)
+        wc = 2.0 * np.pi * c * t
+        out[s:s + step] = np.sum(h * (mean * np.cos(wc) * sinc - half_d * np.sin(wc) * j1), axis=0)
+    return out.reshape(lag.shape)
+
+
+def _wmc_numeric(sp: Spectrum, w: float, lag: np.ndarray) -> np.ndarray:
+    """``∫₀^f_max S₁(f) sinc²(f W) cos(2π f lag) df`` by linear Filon on a fine grid.
+
+    Grid: geometric (ratio 1.001) from f_max·1e-6 and uniform (step 1e-3/W, at most 2e5 nodes)
+    plus the spectrum's corners, so the linear interpolant of ``S₁ sinc²`` is within ~1e-6.
+    """
+    f_max = sp.f_max
+    pts = [np.geomspace(f_max * 1e-6, f_max, int(math.log(1e6) / math.log(1.001)) + 1),
+           np.linspace(0.0, f_max, int(min(2e5, max(64, f_max * w * 1e3))) + 1)]
+    if isinstance(sp, PowerLaw):
+        pts.append(np.array([sp.f_low]))
+    if isinstance(sp, TabulatedSpectrum):
+        pts.append(sp.f)
+    nodes = np.unique(np.concatenate(pts + [np.array([0.0, f_max])]))
+    nodes = nodes[nodes <= f_max]
+    vals = np.asarray(sp.psd(nodes), dtype=float) * np.sinc(nodes * w) ** 2
+    # a PSD with a jump at f_max: keep the value just below it
+    vals[-1] = float(sp.psd(f_max * (1 - 1e-12))) * np.sinc(f_max * w) ** 2
+    return _filon(nodes, vals, lag)
+
+
+def window_mean_covariance(spectrum: Spectrum, window: float, lag: Any) -> np.ndarray:
+    """Covariance of the jitter's means over two windows of length ``window`` [µrad²].
+
+    ``Cov(x̄[s, s+W], x̄[s+lag, s+lag+W]) = ∫₀^∞ S₁(f) sinc²(f W) cos(2π f lag) df``
+    ``= [D(lag+W) − 2 D(lag) + D(lag−W)] / W²`` with ``D(τ) = ∫₀^|τ|∫₀^u C(v) dv du``.
+
+    Closed forms: Lorentzian (``D = σ²/a² (e^{−aτ} − 1 + aτ)``, a = 2π f_r; factored as
+    ``σ² e^{−a lag} (2 sinh(aW/2)/(aW))²`` for lag >= W) and BLWGN
+    (``D = σ²/b² (x Si x + cos x − 1)``, x = bτ, b = 2π f_cut; the linear part ``πx/2`` is
+    differenced analytically so that lags up to 1e4·W and beyond lose no precision).  Other
+    finite-band shapes: exact cosine (Filon) integration of a piecewise-linear ``S₁ sinc²`` on a
+    fine grid (relative accuracy ~1e-6).  Sums: sum of the parts.
+
+    Parameters
+    ----------
+    spectrum : Spectrum
+        One-sided per-axis PSD [µrad²/Hz].
+    window : float
+        Window length W [s], ``> 0``.
+    lag : float or array_like
+        Offset(s) between the window starts [s] (sign irrelevant).
+
+    Returns
+    -------
+    ndarray, shape of ``lag``
+    """
+    w = _positive("window", window, "s")
+    lag = np.abs(np.asarray(lag, dtype=float))
+    out = np.zeros(lag.shape)
+    for c in spectrum_components(spectrum):
+        if float(c.variance()) == 0.0:
+            continue
+        if isinstance(c, Lorentzian):
+            out = out + _wmc_lorentzian(c, w, lag)
+        elif isinstance(c, BLWGN):
+            out = out + _wmc_blwgn(c, w, lag)
+        elif math.isfinite(c.f_max):
+            out = out + _wmc_numeric(c, w, lag)
+        else:
+            raise ValueError(f"window_mean_covariance: no method for {type(c).__name__} with "
+                             "f_max = inf (only Lorentzian has a closed form)")
+    return out
+
+
+def sample_window_means(spectrum: Spectrum, window: float, starts: Any,
+                        rng: np.random.Generator) -> np.ndarray:
+    """Exact joint Gaussian samples of window means of the jitter.
+
+    For each row the ``n × n`` covariance ``window_mean_covariance(t_i − t_j)`` is factorised
+    (batched Cholesky).  Repeated starts in a row get exactly identical means (the copies are
+    taken out of the factorisation).  A row whose matrix is still numerically singular (starts
+    closer than round-off resolves) is factorised by a symmetric eigen-decomposition with
+    negative round-off eigenvalues set to zero; no jitter is ever added to the diagonal.
+
+    Parameters
+    ----------
+    spectrum : Spectrum
+        One-sided per-axis PSD [µrad²/Hz].
+    window : float
+        Window length [s], ``> 0``.
+    starts : array_like, shape (batch, n) or (n,)
+        Window start times [s] (any order).
+    rng : numpy.random.Generator
+        Source of randomness (the only one used).
+
+    Returns
+    -------
+    ndarray, shape of ``starts``
+        Window means [µrad].
+    """
+    rng = _check_rng(rng)
+    s = np.asarray(starts, dtype=float)
+    one_d = s.ndim == 1
+    if one_d:
+        s = s[None, :]
+    if s.ndim != 2:
+        raise ValueError(f"starts must have shape (batch, n) or (n,), got {s.shape}")
+    if s.size == 0:
+        return np.zeros(s.shape)[0] if one_d else np.zeros(s.shape)
+    # repeated starts: decouple the copies (unit variance, no correlation) so the matrix stays
+    # non-singular, then give each copy the value of its first occurrence (exactly identical)
+    order = np.argsort(s, axis=1, kind="stable")
+    ss = np.take_along_axis(s, order, axis=1)
+    dup_sorted = np.concatenate([np.zeros((s.shape[0], 1), bool), np.diff(ss, axis=1) == 0], axis=1)
+    pos = np.arange(s.shape[1])
+    first_sorted = np.maximum.accumulate(np.where(dup_sorted, 0, pos), axis=1)
+    dup = np.empty_like(dup_sorted)
+    np.put_along_axis(dup, order, dup_sorted, axis=1)
+    first = np.empty_like(order)
+    np.put_along_axis(first, order, np.take_along_axis(order, first_sorted, axis=1), axis=1)
+    lags = s[:, :, None] - s[:, None, :]
+    lag_u, inv = np.unique(np.abs(lags).ravel(), return_inverse=True)
+    cov = window_mean_covariance(spectrum, window, lag_u)[inv].reshape(lags.shape)
+    if dup.any():
+        cut = dup[:, :, None] | dup[:, None, :]
+        cov = np.where(cut, 0.0, cov)
+        cov = cov + np.where(dup[:, :, None] & np.eye(s.shape[1], dtype=bool), 1.0, 0.0)
+    z = rng.standard_normal(s.shape)
+    fac = np.empty_like(cov)
+    try:
+        fac[:] = np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        for r in range(cov.shape[0]):
+            try:
+                fac[r] = np.linalg.cholesky(cov[r])
+            except np.linalg.LinAlgError:
+                lam, vec = np.linalg.eigh(cov[r])
+                fac[r] = vec * np.sqrt(np.maximum(lam, 0.0))
+    out = np.einsum("bij,bj->bi", fac, z)
+    out = np.take_along_axis(out, first, axis=1)
+    return out[0] if one_d else out
