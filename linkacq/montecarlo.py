@@ -99,7 +99,9 @@ def wilson_interval(k: int, n: int, z: float = _Z95) -> tuple[float, float]:
     den = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    lo = 0.0 if k == 0 else max(0.0, centre - half)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return (lo, hi)
 
 
 @dataclass
@@ -320,9 +322,13 @@ class _Plan:
 
     @functools.cached_property
     def sampler(self):
+        if self.spectrum is None:
+            return None
         from . import noise
 
-        return None if self.spectrum is None else noise.JitterSampler(self.spectrum)
+        hint = self.dt if self.model == "hsm" else (
+            self.thresholds.integration_time / self.steps_per_window)
+        return noise.JitterSampler(self.spectrum, dt_hint=hint)
 
 
 def _scenario_of(scenario):
@@ -604,7 +610,7 @@ def _lim_chunk(plan, p0, vel, theta, rng):
     n_valid = valid.sum(axis=1)
     kb = max(int(n_valid.max()), 1)
     valid, t_ca, x = valid[:, :kb], t_ca[:, :kb], x[:, :kb]
-    # invalid slots repeat the last valid passage so the window starts stay sorted
+    # invalid slots repeat the last valid passage (identical means, masked below)
     last = np.take_along_axis(t_ca, np.maximum(n_valid - 1, 0)[:, None], axis=1)
     t_ca = np.where(valid, t_ca, last)
     offs = np.arange(-j_side, j_side) * t_int
@@ -616,15 +622,7 @@ def _lim_chunk(plan, p0, vel, theta, rng):
     else:
         from . import noise
 
-        order = None
-        if np.any(np.diff(flat, axis=1) < 0):
-            order = np.argsort(flat, axis=1, kind="stable")
-            flat = np.take_along_axis(flat, order, axis=1)
         means = noise.sample_window_means(plan.spectrum, t_int, flat, rng)
-        if order is not None:
-            unsorted = np.empty_like(means)
-            np.put_along_axis(unsorted, order, means, axis=1)
-            means = unsorted
     det = detection.lim_detects(x, means.reshape(starts.shape), plan.lim_radii) & win_ok
     hit = det.reshape(b, -1).any(axis=1)
     t_first = np.where(det, starts + t_int, np.inf).reshape(b, -1).min(axis=1)
@@ -645,9 +643,8 @@ def _simulate_inside(plan: _Plan, p0, u, rng):
     th_lo, th_hi, valid = _track_arcs(plan, theta, r_t)
     sp = plan.spiral
     t_lo, t_hi = sp.time_at(th_lo), sp.time_at(th_hi)
-    valid, t_lo, t_hi = _valid_first(valid, t_lo, t_hi)
-    n_valid = valid.sum(axis=1)
     if plan.model == "hsm":
+        valid, t_lo, t_hi = _valid_first(valid, t_lo, t_hi)
         need = np.where(valid, np.ceil((t_hi - t_lo) / plan.dt).astype(np.int64) + 2, 0).max(axis=1)
     else:
         t_int = plan.thresholds.integration_time
@@ -659,7 +656,9 @@ def _simulate_inside(plan: _Plan, p0, u, rng):
         i_lo = np.maximum(i_lo, i_min[:, None])
         i_hi = np.minimum(i_hi, i_max[:, None])
         valid &= i_hi >= i_lo
+        valid, i_lo, i_hi = _valid_first(valid, i_lo, i_hi)
         need = np.where(valid, i_hi - i_lo + 1, 0).max(axis=1)
+    n_valid = valid.sum(axis=1)
     size = _ladder(need)
     for s in np.unique(size):
         rows = np.flatnonzero(size == s)
@@ -765,16 +764,20 @@ class ProcessExecutor(FuturesExecutor):
     """A local process pool (``workers`` processes, default ``os.cpu_count()``).
 
     Create one and pass it to several :func:`run` calls to keep the workers (and their cached
-    scenario plans) alive; ``executor="process"`` makes a fresh pool per run.  Workers start
-    from a fork server (safe with the threads of a dashboard).
+    scenario plans) alive; ``executor="process"`` makes a fresh pool per run.  Workers are
+    forked when this process runs no other thread, else started from a fork server (safe with
+    the threads of a dashboard).
     """
 
     def __init__(self, workers: int | None = None):
         workers = _check_workers(workers)
-        try:
+        methods = multiprocessing.get_all_start_methods()
+        if "fork" in methods and threading.active_count() == 1:
+            ctx = multiprocessing.get_context("fork")  # fastest start; safe without threads
+        elif "forkserver" in methods:
             ctx = multiprocessing.get_context("forkserver")
             ctx.set_forkserver_preload(["linkacq.montecarlo"])
-        except ValueError:  # pragma: no cover - platforms without fork server
+        else:  # pragma: no cover
             ctx = multiprocessing.get_context("spawn")
         self.workers = workers
         super().__init__(cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx),

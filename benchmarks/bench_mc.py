@@ -1,0 +1,70 @@
+"""Monte Carlo throughput: trials/s of the fast engine (1 core, all cores) and of the
+whole-scan reference simulator, in the same run.
+
+    python benchmarks/bench_mc.py [--trials N] [--ref-trials N]
+
+BM1: preset M1, NLPM, 2 dof, BLWGN two-sided 124 µrad/√Hz up to 0.25 Hz.
+BM2: preset M2, HSM, 2 dof, Lorentzian two-sided 160 µrad²/Hz (√160 µrad/√Hz), f_r = 1 Hz.
+The engine's process pool is started (and warmed) before timing; start-up is printed apart.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+
+from linkacq import montecarlo as mc
+from linkacq import reference
+from linkacq.scenario import preset
+
+BENCHMARKS = {
+    "BM1": dict(name="M1", model="nlpm", dof=2, psd_shape="blwgn", lsd=124.0, sided="two",
+                f_cut=0.25),
+    "BM2": dict(name="M2", model="hsm", dof=2, psd_shape="lorentz", lsd=math.sqrt(160.0),
+                sided="two", f_rolloff=1.0),
+}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--trials", type=int, default=4000)
+    ap.add_argument("--ref-trials", type=int, default=3)
+    ap.add_argument("--only", choices=sorted(BENCHMARKS))
+    args = ap.parse_args()
+    cores = os.cpu_count() or 1
+    for key, kw in BENCHMARKS.items():
+        if args.only and key != args.only:
+            continue
+        kw = dict(kw)
+        sc = preset(kw.pop("name"), **kw)
+        plan = mc._plan(sc)
+        mc.simulate_block(sc, 10**6, 50, 0)  # warm the plan and sampler caches
+        t = time.perf_counter()
+        r1 = mc.run(sc, args.trials, 1, executor="serial")
+        serial = r1.trials / (time.perf_counter() - t)
+        t = time.perf_counter()
+        pool = mc.ProcessExecutor(cores)
+        mc.run(sc, 2 * cores * 50, 2, executor=pool)  # start + warm the workers
+        startup = time.perf_counter() - t
+        t = time.perf_counter()
+        r2 = mc.run(sc, args.trials, 1, executor=pool)
+        par = r2.trials / (time.perf_counter() - t)
+        pool.close()
+        assert (r1.failures, r1.detected) == (r2.failures, r2.detected)
+        sim = reference.ReferenceSimulator(sc)
+        t = time.perf_counter()
+        rr = reference.run_reference(sc, args.ref_trials, 1)
+        ref = rr.trials / (time.perf_counter() - t)
+        print(f"{key}: K={plan.n_tracks} tracks, HSM dt={plan.dt:.3g} s, "
+              f"{plan.steps_per_window} steps/window; scan {plan.t_end:.4g} s, "
+              f"reference dt={sim.dt:.3g} s")
+        print(f"  engine 1 core : {serial:10.1f} trials/s   (P_fail {r1.p_fail:.4g}, {r1.trials} trials)")
+        print(f"  engine {cores} cores: {par:10.1f} trials/s   (pool start-up {startup:.2f} s)")
+        print(f"  reference     : {ref:10.3f} trials/s   ({rr.trials} trials)")
+        print(f"  speed ratio engine({cores} cores)/reference: {par / ref:.3g}")
+
+
+if __name__ == "__main__":
+    main()

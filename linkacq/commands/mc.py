@@ -1,0 +1,99 @@
+"""Sub-command ``mc``: Monte Carlo P_fail of a scenario.
+
+    linkacq mc --preset M1 --model nlpm --dof 2 --psd blwgn --lsd 124 --sided two \\
+               --f-cut 0.25 --trials 20000 --seed 1 --json
+
+prints ``{"trials", "failures", "p_fail", "ci95": [lo, hi], "outside_scan", "seed", "model",
+"elapsed_s", ...}``.  ``--seed`` defaults to 0, so a run without it is reproducible too;
+(scenario, trials, seed) gives the same counts for any ``--workers`` / ``--executor``.
+Every scenario flag comes from the scenario declaration (:mod:`linkacq.cli`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..cli import CLIError, add_scenario_arguments, emit, scenario_from_args
+
+__all__ = ["register"]
+
+
+def _positive_int(name):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} = {text!r} is not an integer") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name} = {v} is out of range: must be >= 1")
+        return v
+    return parse
+
+
+def _seed(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed = {text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"seed = {v} is out of range: must be >= 0")
+    return v
+
+
+def register(sub) -> None:
+    p = sub.add_parser("mc", help="Monte Carlo failure probability of a scenario",
+                       description=__doc__.split("\n\n")[0])
+    add_scenario_arguments(p)
+    g = p.add_argument_group("Monte Carlo")
+    g.add_argument("--trials", type=_positive_int("trials"), default=20000,
+                   help="number of trials (default 20000)")
+    g.add_argument("--seed", type=_seed, default=0,
+                   help="non-negative integer seed (default 0: runs are always reproducible)")
+    g.add_argument("--workers", type=_positive_int("workers"), default=None,
+                   help="worker processes (default: all CPU cores)")
+    g.add_argument("--executor", choices=["process", "serial"], default="process",
+                   help="process pool (default) or this process only")
+    g.add_argument("--progress", action="store_true", help="progress bar on stderr")
+    g.add_argument("--times", action="store_true",
+                   help="include the detection-time histogram in the output")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_run)
+
+
+def _bar(done, total, partial):
+    width = 30
+    n = int(width * done / total)
+    p = partial.p_fail
+    sys.stderr.write(f"\r[{'#' * n}{'.' * (width - n)}] {done}/{total} trials  "
+                     f"P_fail {p:.4g}  {partial.elapsed_s:.1f} s")
+    if done >= total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def _run(args) -> int:
+    from .. import montecarlo
+
+    scenario = scenario_from_args(args)
+    try:
+        res = montecarlo.run(scenario, args.trials, args.seed, executor=args.executor,
+                             workers=args.workers, progress=_bar if args.progress else None)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    d = res.to_dict()
+    out = {k: d[k] for k in ("trials", "failures", "p_fail", "ci95", "outside_scan", "detected",
+                             "seed", "model", "elapsed_s", "tail_bound")}
+    out["trials_per_s"] = res.trials / res.elapsed_s if res.elapsed_s > 0 else None
+    out["scenario"] = d["scenario"]
+    if args.times:
+        out["detection_time"] = {k: v for k, v in d["detection_time"].items() if k != "times_s"}
+    text = None
+    if not args.json:
+        lo, hi = d["ci95"]
+        text = (f"P_fail = {res.p_fail:.6g}  (95 % CI {lo:.4g} – {hi:.4g})\n"
+                f"failures {res.failures} of {res.inside} trials inside the scan "
+                f"({res.outside_scan} outside R_max, {res.trials} in all)\n"
+                f"model {res.model}, seed {res.seed}, {res.elapsed_s:.2f} s")
+    emit(out, args, text)
+    return 0

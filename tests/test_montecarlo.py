@@ -1,0 +1,264 @@
+"""The Monte Carlo engine: physics checks, agreement with the analytic model and with the
+whole-scan reference simulator, reproducibility, cancellation and input errors.
+
+Statistical tolerances are computed from the trial counts: two estimates agree if
+|p1 − p2| <= 4 sqrt(p(1 − p)(1/n1 + 1/n2)) with p the pooled estimate; seeds are fixed.
+"""
+
+import json
+import math
+import threading
+
+import numpy as np
+import pytest
+from scipy import integrate, stats
+
+from linkacq import analytic, montecarlo as mc
+from linkacq.scenario import Scenario, preset
+
+
+def agree(p1, n1, p2, n2, k=4.0, floor=0.0):
+    p = (p1 * n1 + p2 * n2) / (n1 + n2)
+    tol = k * math.sqrt(max(p * (1 - p), 1e-12) * (1 / n1 + 1 / n2)) + floor
+    return abs(p1 - p2) <= tol, tol
+
+
+def se(p, n):
+    return math.sqrt(max(p * (1 - p), 1e-12) / n)
+
+
+def run(sc, n, seed=1, **kw):
+    return mc.run(sc, n, seed, executor="serial", **kw)
+
+
+# --- no jitter ------------------------------------------------------------------------------
+def test_no_jitter_overlapping_tracks_never_fail():
+    for model in ("hsm", "lim", "nlpm"):
+        r = run(Scenario(psd_shape="none", model=model), 2000)
+        assert r.failures == 0 and r.detected == r.inside
+
+
+@pytest.mark.parametrize("model", ["hsm", "lim"])
+def test_no_jitter_gap_fraction(model):
+    sc = Scenario(psd_shape="none", model=model, track_pitch=400.0)
+    r = run(sc, 4000)
+    gap = (400.0 - 2 * 135.0) / 400.0
+    assert abs(r.p_fail - gap) <= 4 * se(gap, r.inside)
+
+
+def test_detection_time_is_exponential():
+    """The spiral sweeps area at rate γ D_t and r² of the target is exponential (mean 2σ²):
+    detection times follow an exponential law of mean 2π σ_uc²/(γ D_t) when R_d, D_t ≪ σ_uc."""
+    sc = Scenario(psd_shape="none", model="hsm", detection_radius=8.0, track_pitch=12.0,
+                  sigma_uc=872.0)
+    r = run(sc, 3000, seed=4)
+    mean = 2 * math.pi * 872.0**2 / (67.5 * 12.0)
+    t = r.detection_times
+    assert t.size == r.detected > 2900
+    assert stats.kstest(t, "expon", args=(0, mean)).pvalue > 1e-3
+    assert abs(r.detection_time_mean / mean - 1) < 4 / math.sqrt(t.size)
+    assert r.detection_time_hist.sum() == r.detected
+
+
+# --- analytic limits ------------------------------------------------------------------------
+def test_lim_low_frequency_agrees_with_analytic():
+    """BLWGN at f_cut = 0.02 Hz: correlation width 1/(2 f_cut) = 25 s ≫ T_pass = 4 s (windows
+    fully correlated, one random offset per passage) and ≪ the time between tracks (≈ 2πr/γ ≈
+    90 s at r ≈ 1000 µrad, sinc ≈ 0 there): Eq. 6 with σ = total RMS applies."""
+    sc = preset("M1", model="lim", track_pitch=260.0, psd_shape="blwgn", f_cut=0.02,
+                level_kind="rms", rms=40.0)
+    r = run(sc, 3000)
+    p = analytic.p_fail(40.0, 135.0, 260.0)
+    assert abs(r.p_fail - p) <= 4 * se(p, r.inside) + 0.1 * p  # 10 %: residual correlations
+
+
+def test_lim_high_frequency_agrees_with_uncorrelated_windows():
+    """At f_cut = 1/T_int = 2 f_ny the means of adjacent windows correlate by only 5 %: the LIM
+    approaches the product over the 2J windows (Sec. 5.3) with σ the RMS of a window mean."""
+    sc = preset("M1", model="lim", track_pitch=260.0, psd_shape="blwgn", f_cut=1.0,
+                level_kind="rms", rms=80.0)
+    plan = mc._plan(sc)
+    fc = 1.0
+    sigma_mean = 80.0 * math.sqrt(integrate.quad(lambda f: np.sinc(f) ** 2, 0, fc)[0] / fc)
+    p = analytic.p_fail(sigma_mean, 135.0, 260.0, window_radii=plan.lim_radii)
+    p1 = analytic.p_fail(sigma_mean, 135.0, 260.0)
+    r = run(sc, 3000)
+    assert p < 0.5 * p1
+    assert abs(r.p_fail - p) <= 4 * se(p, r.inside) + 0.15 * p
+
+
+# --- Sec. 4 and 5 phenomenology ---------------------------------------------------------------
+def _m1(model, f_cut, dof=1, lsd=124.0, **kw):
+    return preset("M1", model=model, psd_shape="blwgn", lsd=lsd, f_cut=f_cut, dof=dof, **kw)
+
+
+@pytest.mark.slow
+def test_model_ordering_at_high_cutoff():
+    """Sec. 5.3: above f_crit, HSM <= NLPM <= LIM (wider pitch to make P_fail measurable)."""
+    n = 2000
+    res = {m: run(_m1(m, 0.5, track_pitch=300.0), n) for m in ("hsm", "nlpm", "lim")}
+    for lo, hi in (("hsm", "nlpm"), ("nlpm", "lim")):
+        assert res[lo].p_fail <= res[hi].p_fail + 2 * se(res[hi].p_fail, n)
+    assert res["hsm"].p_fail < res["lim"].p_fail
+
+
+@pytest.mark.slow
+def test_two_dof_equals_one_dof_below_fcrit_and_exceeds_it_above():
+    """Fig. 7 (NLPM): tangential jitter below f_crit only shifts the beam along the track; above
+    it, it spreads the energy and P_fail rises (wide pitch to make it measurable)."""
+    n = 1500
+    lo1, lo2 = (run(_m1("nlpm", 0.05, dof=d, track_pitch=260.0), n) for d in (1, 2))
+    assert agree(lo1.p_fail, n, lo2.p_fail, n)[0]
+    hi1, hi2 = (run(_m1("nlpm", 0.5, dof=d, track_pitch=300.0), n) for d in (1, 2))
+    assert hi2.p_fail > hi1.p_fail + 3 * math.hypot(se(hi1.p_fail, n), se(hi2.p_fail, n))
+
+
+@pytest.mark.slow
+def test_nlpm_rises_again_beyond_two_rd_while_hsm_falls():
+    """Sec. 5.4 (LSD 300, 1 dof): RMS = 2 R_d at f_min = 0.4 Hz; at 1.2 Hz (RMS = 3.5 R_d) the
+    NLPM fails more often, the HSM less.  (Expensive: the 6σ reach spans ~30 tracks.)"""
+    n = 300
+    nl = [run(_m1("nlpm", f, lsd=300.0), n).p_fail for f in (0.4, 1.2)]
+    hs = [run(_m1("hsm", f, lsd=300.0), n).p_fail for f in (0.4, 1.2)]
+    assert nl[1] > nl[0] + 3 * math.hypot(se(nl[0], n), se(nl[1], n))
+    assert hs[1] <= hs[0]
+
+
+def test_p_fail_peaks_near_fcrit():
+    """At fixed LSD, P_fail grows with f_cut up to f_crit = γ/(4R_d) = 0.125 Hz and falls
+    beyond (Fig. 6); LIM, pitch 260 µrad."""
+    n = 2000
+    p = {f: run(_m1("lim", f, track_pitch=260.0), n).p_fail for f in (0.02, 0.125, 0.5)}
+    assert p[0.125] > p[0.02] + 3 * math.hypot(se(p[0.02], n), se(p[0.125], n))
+    assert p[0.125] > p[0.5] + 3 * math.hypot(se(p[0.5], n), se(p[0.125], n))
+
+
+def test_fast_scan_correlated_tracks_lower_p_fail():
+    """Sec. 4.1: M2 with a Lorentzian (f_r = 1 Hz), γ × 4 → r_xx(T_rev) ≈ 0.77: P_fail drops
+    well below the uncorrelated-track value P_uc of Eq. 6 — which an engine drawing tracks
+    independently would reproduce."""
+    n = 3000
+    sc = preset("M2", model="hsm", dof=1, scan_speed=4 * 1.4e4)
+    r = run(sc, n)
+    sigma = mc._plan(sc).sigma
+    p_uc = analytic.p_fail(sigma, 25.0, 48.0)
+    assert r.p_fail < 0.6 * p_uc
+    assert r.p_fail < p_uc - 6 * se(p_uc, n)
+
+
+# --- convergence --------------------------------------------------------------------------------
+def test_hsm_time_step_converged():
+    """Halving the HSM step (rough Lorentzian jitter, M2) changes P_fail within statistics."""
+    import dataclasses
+
+    sc = preset("M2", model="hsm", dof=2)
+    plan = mc._plan(sc)
+    fine = dataclasses.replace(plan, dt=plan.dt / 4)
+    rng = np.random.default_rng(5)
+    n = 3000
+    p0 = rng.standard_normal((n, 2)) * sc.sigma_uc
+    p0 = p0[np.hypot(*p0.T) <= plan.spiral.r_max]
+    u = rng.random(len(p0))
+    a = 1 - mc._simulate_inside(plan, p0, u, np.random.default_rng(1))[0].mean()
+    b = 1 - mc._simulate_inside(fine, p0, u, np.random.default_rng(2))[0].mean()
+    assert agree(a, len(p0), b, len(p0))[0]
+
+
+# --- reproducibility, executors, cancel, errors -----------------------------------------------
+def test_same_seed_same_counts_for_any_executor():
+    sc = _m1("lim", 0.25, dof=1, track_pitch=260.0)
+    n = 2 * mc.BLOCK_TRIALS + 300
+    a = mc.run(sc, n, 7, executor="serial")
+    b = mc.run(sc, n, 7, executor="process", workers=2)
+    c = mc.run(sc.to_spec(), n, 7, executor="process", workers=1)
+    for r in (b, c):
+        assert (r.failures, r.outside_scan, r.detected) == (a.failures, a.outside_scan, a.detected)
+        assert np.array_equal(r.detection_time_hist, a.detection_time_hist)
+    blk = mc.simulate_block(sc.to_spec(), 2, 300, 7)
+    assert blk.trials == 300
+
+
+def test_concurrent_futures_executor_object():
+    import concurrent.futures as cf
+
+    sc = Scenario(psd_shape="none", track_pitch=300.0)
+    ref = mc.run(sc, 2500, 3, executor="serial")
+    with cf.ThreadPoolExecutor(2) as pool:
+        r = mc.run(sc, 2500, 3, executor=pool)
+    assert (r.failures, r.detected) == (ref.failures, ref.detected)
+
+
+def test_progress_and_cancel():
+    sc = Scenario(psd_shape="none", track_pitch=300.0)
+    seen = []
+    ev = threading.Event()
+
+    def progress(done, total, partial):
+        seen.append(done)
+        assert partial.trials == done and total == 10 * mc.BLOCK_TRIALS
+        if done >= 2 * mc.BLOCK_TRIALS:
+            ev.set()
+
+    r = mc.run(sc, 10 * mc.BLOCK_TRIALS, 1, executor="serial", progress=progress, cancel=ev)
+    assert r.cancelled and r.trials == 2 * mc.BLOCK_TRIALS
+    assert seen == [mc.BLOCK_TRIALS, 2 * mc.BLOCK_TRIALS]
+    r2 = mc.run(sc, 10 * mc.BLOCK_TRIALS, 1, executor="process", workers=2, cancel=lambda: True)
+    assert r2.cancelled and r2.trials == 0
+    full = mc.run(sc, 3 * mc.BLOCK_TRIALS, 1, executor="serial")
+    assert not full.cancelled
+
+
+@pytest.mark.parametrize("kw, name", [
+    (dict(trials=0), "trials"), (dict(trials=-5), "trials"), (dict(trials=2.5), "trials"),
+    (dict(seed=-1), "seed"), (dict(seed=1.5), "seed"), (dict(workers=0), "workers"),
+    (dict(executor="gpu"), "executor"),
+])
+def test_bad_inputs(kw, name):
+    args = dict(trials=10, seed=0)
+    args.update({k: v for k, v in kw.items() if k in args})
+    extra = {k: v for k, v in kw.items() if k not in args}
+    with pytest.raises(ValueError, match=name):
+        mc.run(Scenario(psd_shape="none"), args["trials"], args["seed"], **extra)
+
+
+def test_result_json_and_interval():
+    r = run(Scenario(psd_shape="none", track_pitch=400.0), 1500)
+    d = json.loads(json.dumps(r.to_dict()))
+    assert d["trials"] == 1500 and d["failures"] + d["detected"] + d["outside_scan"] == 1500
+    lo, hi = d["ci95"]
+    assert lo <= d["p_fail"] <= hi
+    assert len(d["detection_time"]["histogram"]) == mc.HIST_BINS
+    assert mc.wilson_interval(0, 100)[0] == 0.0
+
+
+def test_outside_scan_counted_apart():
+    sc = Scenario(psd_shape="none", scan_radius=1500.0)
+    r = run(sc, 3000)
+    p_out = math.exp(-1500.0**2 / (2 * 872.0**2))
+    assert abs(r.p_outside - p_out) <= 4 * se(p_out, 3000)
+    # the last revolution ends anywhere between R_max − D_t and R_max: a few edge targets fail
+    assert r.failures + r.detected + r.outside_scan == r.trials and r.failures < 0.02 * r.inside
+
+
+# --- fast engine vs whole-scan reference -------------------------------------------------------
+SMALL = dict(sigma_uc=450.0, track_pitch=260.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kw", [
+    dict(model="hsm", dof=2, psd_shape="blwgn", f_cut=0.3, level_kind="rms", rms=45.0),
+    dict(model="lim", dof=1, psd_shape="blwgn", f_cut=0.25, level_kind="rms", rms=45.0),
+    dict(model="nlpm", dof=1, psd_shape="blwgn", f_cut=0.5, level_kind="rms", rms=50.0,
+         drift_per_rev=40.0),
+    dict(model="nlpm", dof=2, psd_shape="lorentz", f_rolloff=0.2, level_kind="rms", rms=40.0),
+], ids=["hsm-2dof", "lim-1dof", "nlpm-1dof-drift", "nlpm-2dof-lorentz"])
+def test_engine_agrees_with_reference(kw):
+    from linkacq import reference
+
+    sc = Scenario(**SMALL, **kw)
+    n = 1000
+    fast = mc.run(sc, 4 * n, 11, executor="serial")
+    ref = reference.run_reference(sc, n, 12)
+    ok, tol = agree(fast.p_fail, fast.inside, ref.p_fail, ref.inside)
+    assert ok, (fast.p_fail, ref.p_fail, tol)
+    assert 0.03 < ref.p_fail < 0.6  # the comparison has power
