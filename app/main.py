@@ -12,6 +12,7 @@ import io
 import json
 import math
 import threading
+import time
 
 import holoviews as hv
 import numpy as np
@@ -59,6 +60,8 @@ CHOICE_LABELS = {
 #: Log sliders: (low, high) of the slider when the declaration has no softbounds.
 LOG_RANGES = {"target_p_fail": (1e-9, 0.5)}
 TRIALS_DEFAULT = 4000
+#: Shortest interval between two Monte Carlo pushes to the browser [s].
+MC_PUSH_INTERVAL = 0.4
 
 
 def _label(p) -> str:
@@ -192,6 +195,7 @@ class Dashboard(pn.viewable.Viewer):
         self._doc = pn.state.curdoc
         self._lock = threading.Lock()
         self._mc_pending = False
+        self._last_push = 0.0
         self._updating = False
         self._stale = set(curves.VIEWS)
         self._data: dict[str, curves.ViewData] = {}
@@ -447,12 +451,26 @@ class Dashboard(pn.viewable.Viewer):
             if self._mc_pending:
                 return
             self._mc_pending = True
+        # coalesce: at most one push per MC_PUSH_INTERVAL, so MC never crowds out user input
+        delay = max(0.0, MC_PUSH_INTERVAL - (time.monotonic() - self._last_push))
+
+        def later():
+            if delay > 0:
+                doc.add_timeout_callback(self._push_mc_in_doc, int(delay * 1000))
+            else:
+                self._push_mc()
+
         with set_curdoc(doc):
-            pn.state.execute(self._push_mc, schedule=True)
+            pn.state.execute(later, schedule=True)
+
+    def _push_mc_in_doc(self):
+        with set_curdoc(self._doc):
+            self._push_mc()
 
     def _push_mc(self):
         with self._lock:
             self._mc_pending = False
+            self._last_push = time.monotonic()
         res = self.mc.results()
         sweep = [r for r in res if r["label"] == "sweep"]
         self._mc_results = sweep

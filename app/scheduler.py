@@ -227,8 +227,11 @@ class Scheduler:
                 if s.queue:
                     self._rr.append(s)
                 slot = s.slot if self._cancel_arr is not None else None
-                fut = self._executor.submit(run_job, self.run_path, job.spec, job.trials,
-                                            job.seed, slot, job.generation)
+                try:
+                    fut = self._executor.submit(run_job, self.run_path, job.spec, job.trials,
+                                                job.seed, slot, job.generation)
+                except RuntimeError:  # the pool is shutting down (server exit)
+                    return
                 self._in_flight[fut] = job
                 fut.add_done_callback(lambda f: self._events.put((f,)))
 

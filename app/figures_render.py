@@ -1,0 +1,384 @@
+"""Render the reproduction figures (PNG) from the CSVs that ``linkacq figures`` writes.
+
+    python -m app.figures_render DIR [N ...]
+
+reads ``DIR/figN.csv`` (tidy tables of :mod:`linkacq.figures`) and writes ``DIR/figN.png`` with
+HoloViews on the matplotlib backend.  The element builders of :mod:`app.plots` are reused
+(``sweep_overlay`` for the analytic P_fail curves, ``mc_overlay`` for Monte Carlo points with
+their 95 % intervals, ``beam_overlay`` for the intensity map with the windows' R_d(n),
+``psd_overlay`` / ``acf_overlay`` for the spectrum panels); what they do not cover (several
+coloured MC series, line profiles, scan patterns) is built here.  Nothing is computed here
+beyond arranging the CSV data: every number comes from :mod:`linkacq.figures`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+import holoviews as hv
+import numpy as np
+
+from app import plots
+from app.curves import P_FLOOR, ViewData
+from linkacq.figures import FIGURES, Table
+
+hv.extension("matplotlib", logo=False)
+
+#: Colours (Tol bright) by series prefix, in the paper's colour words where it has them.
+BLUE, RED, GREEN, BLACK, GREY, PURPLE, YELLOW, CYAN = ("#4477AA", "#EE6677", "#228833", "#000000",
+                                                       "#888888", "#AA3377", "#CCBB44", "#66CCEE")
+FIG_SIZE = 220
+
+
+def _color(name: str) -> str:
+    n = name.lower()
+    if "2 dof" in n or "2-dof" in n:
+        return BLUE if "1 s" in n or "hsm" in n else RED
+    if n.startswith("hsm") or "analytic" in n or "uncorrelated" in n:
+        return BLACK
+    if "1/f" in n:
+        return GREEN
+    if "2 s" in n or "2 tracks" in n or "approximation" in n:
+        return RED
+    if "1 s" in n or "8 tracks" in n or "lim" in n:
+        return BLUE
+    if "nlpm" in n:
+        return RED
+    if "exact" in n:
+        return PURPLE
+    if "drift" in n:
+        return BLUE
+    return GREY
+
+
+def _dashed(name: str) -> bool:
+    n = name.lower()
+    return any(s in n for s in ("drift", "approximation", "window product", "uncorrelated"))
+
+
+def _recolor(overlay):
+    """Colour the Curves of a :func:`app.plots.sweep_overlay` by their legend names."""
+    def style(el):
+        lab = el.label or ""
+        return el.opts(color=_color(lab), linestyle="--" if _dashed(lab) else "-",
+                       linewidth=1.8, backend="matplotlib")
+    return overlay.map(style, hv.Curve)
+
+
+def _sweep(t: Table, view: str, names, panel=None, x_label="", vlines=None, hlines=None):
+    vd = ViewData(view=view, x_label=x_label, y_label="P_fail")
+    for name in names:
+        d = t.get(name, panel)
+        if d["x"].size:
+            vd.curves[name] = (d["x"], d["y"])
+    vd.vlines.update(vlines or {})
+    vd.hlines.update(hlines or {})
+    return _recolor(plots.sweep_overlay(vd, backend="matplotlib"))
+
+
+MARKERS = {"lim": "^", "nlpm-1dof": "v", "nlpm-2dof": "D", "nlpm": "v", "hsm": "o", "mc hsm 1": "D",
+           "mc hsm 2": "^"}
+
+
+def _marker(name):
+    n = name.lower()
+    for k, m in MARKERS.items():
+        if n.startswith(k):
+            return m
+    return "o"
+
+
+def _mc(t: Table, name: str, panel=None, view="fcut"):
+    """One MC series via :func:`app.plots.mc_overlay`, relabelled and coloured."""
+    d = t.get(name, panel)
+    ok = (d["trials"] > 0) & np.isfinite(d["y"])
+    pts = [dict(x=float(x), p_fail=float(p), ci_low=float(lo), ci_high=float(hi), trials=int(n))
+           for x, p, lo, hi, n in zip(d["x"][ok], d["y"][ok], d["y_lo"][ok], d["y_hi"][ok],
+                                       d["trials"][ok])]
+    if not pts:
+        return None
+    bars, sc = plots.mc_overlay(view, pts, backend="matplotlib")
+    c = _color(name)
+    return hv.Overlay([bars.relabel("").opts(color=c, backend="matplotlib"),
+                       sc.relabel(name).opts(color=c, marker=_marker(name), s=36,
+                                             backend="matplotlib")])
+
+
+def _compose(base, layers, title, logx=False, logy=True, legend="bottom_left", ylim=None):
+    ov = base
+    for layer in layers:
+        if layer is not None:
+            ov = ov * layer
+    opts = dict(title=title, logx=logx, logy=logy, show_grid=True, legend_position=legend,
+                fig_size=FIG_SIZE, fontsize={"legend": 6, "title": 9, "labels": 8, "ticks": 7})
+    if ylim:
+        opts["ylim"] = ylim
+    return ov.opts(**opts, backend="matplotlib")
+
+
+def _mark_x(t, name, panel):
+    d = t.get(name, panel)
+    return float(d["x"][0]) if d["x"].size else math.nan
+
+
+# ------------------------------------------------------------------------------------------
+def fig1(t: Table):
+    a = t.get("intensity", "a", sort=False)
+    xs, ys = np.unique(a["x"]), np.unique(a["y"])
+    img = a["z"].reshape(xs.size, ys.size)  # rows x, columns y (meshgrid 'ij')
+    b = t.get("R_d(n), y_int = w/2", "b")
+    y_int = float(t.get("integration path", "a")["y"].max())
+    edges = list(np.arange(0, 6) * y_int)
+    stair_y = np.repeat(np.arange(0, 7) * y_int, 2)[1:-1]
+    stair_x = np.repeat(b["y"], 2)
+    vd = ViewData(view="beam", x_label="along track y [R_d]", y_label="lateral x [R_d]")
+    vd.extra = {"image": (ys, xs, img), "window_edges": edges}
+    vd.curves["+R_d(n)"] = (stair_y, stair_x)
+    vd.curves["−R_d(n)"] = (stair_y, -stair_x)
+    beam = plots.beam_overlay(vd, backend="matplotlib")
+    path = t.get("integration path", "a")
+    arrow = hv.Curve((path["y"], path["x"]), label="integration path (x = R_d)").opts(
+        color=RED, linewidth=3)
+    target = hv.Points(([0.0], [1.0]), label="receiving SC").opts(color="white", s=60,
+                                                                    edgecolor="black")
+    left = (beam * arrow * target).opts(title="(a) intensity I/I₀, windows and ±R_d(n)",
+                                        fig_size=FIG_SIZE, legend_position="bottom_right")
+    c = t.get("R_d(n), y_int = R_d/50 (T_int → 0)", "c")
+    circ = t.get("circle of radius R_d", "c")
+    fine = (hv.Curve((c["x"], c["y"]), label="R_d(n), y_int = R_d/50 (T_int → 0)")
+            .opts(color=YELLOW, linewidth=2)
+            * hv.Curve((circ["x"], circ["y"]), label="circle of radius R_d (HSM)")
+            .opts(color=BLACK, linestyle=":"))
+    left = (left * fine).opts(legend_position="bottom_right")
+    right = (hv.Curve((b["x"], b["y"]), "window n", "R_d(n)/R_d", label="y_int = w/2 (M1)")
+             .opts(color=BLUE, marker="o")
+             ).opts(title=f"(b) R_d(n): R_d(2) = {b['y'][1]:.4f} R_d", fig_size=FIG_SIZE,
+                    show_grid=True, legend_position="top_right")
+    return hv.Layout([left, right]).cols(2)
+
+
+def fig2(t: Table):
+    names = ["2 tracks", "8 tracks", "drift +R_d/4 (beam outward)", "drift −R_d/4 (beam inward)"]
+    base = _sweep(t, "rms", names, x_label="jitter RMS σ [µrad]", hlines={"0.27 %": 0.0027})
+    return _compose(base, [], "P_fail vs σ, D_t = 0.8 R_d (R_d = 135 µrad)", legend="bottom_right")
+
+
+def fig3(t: Table):
+    panels = []
+    for row in t.panels():
+        layers = []
+        for name in t.series_names(row):
+            if name.startswith("track"):
+                d = t.get(name, row)
+                layers.append(hv.Curve((d["x"], d["y"]), "r", "I/I₀").opts(color=BLUE))
+        peaks = np.unique(t.get("peak", row)["x"])
+        edges = np.unique(t.get("detection radius", row)["x"])
+        for p in peaks:
+            layers.append(hv.VLine(p).opts(color=BLACK, linewidth=1.2))
+        for e in edges:
+            layers.append(hv.VLine(e).opts(color=GREY, linewidth=0.8, linestyle="--"))
+        # overlap (green) / gap (red) between tracks 0 and +1
+        d = float(np.median(np.diff(peaks)))
+        rd = float(edges.max() - peaks.max())
+        lo, hi = sorted((d - rd, rd))
+        color = GREEN if rd > d - rd else RED
+        layers.append(hv.VSpan(lo, hi).opts(facecolor=color, alpha=0.35))
+        panels.append(hv.Overlay(layers).opts(title=f"{row}: overlap 2R_d − D_t' = "
+                                              f"{2 * rd - d:.1f} µrad", fig_size=FIG_SIZE,
+                                              aspect=3, xlabel="radial position [µrad]"))
+    return hv.Layout(panels).cols(1)
+
+
+def fig4(t: Table):
+    names = ["uncorrelated limit P_uc (Eq. 6)", "P_uc [1 − r_xx(T_rev)] (approximation)",
+             "exact AR(1) track chain (frozen passages)"]
+    base = _sweep(t, "gamma", names, x_label="scan speed γ [µrad/s]",
+                  vlines={"γ_min": _mark_x(t, "γ_min (Eq. 11)", "mark")})
+    return _compose(base, [_mc(t, "MC HSM 1 dof", view="gamma"),
+                           _mc(t, "MC HSM 2 dof", view="gamma")],
+                    "M2, Lorentzian f_r = 1 Hz, HSM", logx=True)
+
+
+def fig5(t: Table):
+    a = []
+    for name, style in (("low-frequency jitter", "--"), ("with high-frequency jitter", "-")):
+        d = t.get(f"SC offset, {name}", "a")
+        a.append(hv.Curve((d["x"], d["y"]), "t [s]", "SC offset from track [µrad]",
+                          label=name).opts(color=BLUE, linestyle=style))
+    r = t.get("R_d(n) of the windows", "a")
+    for x, rad in zip(r["x"], r["y"]):
+        a.append(hv.Curve(([x - 0.5, x + 0.5], [rad, rad]), "t [s]", "SC offset from track [µrad]"
+                          ).opts(color=RED, linewidth=2.5))
+    for e in (-1.0, 0.0, 1.0):
+        a.append(hv.VLine(e).opts(color=GREY, linestyle=":"))
+    lo = t.get("window energy / E_crit, low-frequency jitter", "a-energy")
+    hi = t.get("window energy / E_crit, with high-frequency jitter", "a-energy")
+    title = ("(a) 4 windows (red: R_d(n)); windows detecting: low "
+             f"{int(np.sum(lo['y'] >= 1))}, high {int(np.sum(hi['y'] >= 1))}")
+    pa = hv.Overlay(a).opts(title=title, fig_size=FIG_SIZE, legend_position="top_left",
+                            fontsize={"title": 8})
+    b = []
+    for name in t.series_names("b"):
+        d = t.get(name, "b")
+        b.append(hv.Curve((d["x"], d["y"]), "along-track y [µrad]", "beam offset [µrad]",
+                          label=name).opts(color=BLUE if "= 1" in name else GREY))
+    rd = float(t.get("beam path, f = 1 f_crit", "b")["x"].max())
+    b.append(hv.Points(([0.0], [0.0]), label="SC").opts(color=BLACK, s=50))
+    b.append(hv.HSpan(-rd, rd).opts(facecolor=GREEN, alpha=0.15))
+    pb = hv.Overlay(b).opts(title="(b) passage region |y| ≤ R_d", fig_size=FIG_SIZE,
+                            legend_position="bottom_left")
+    fr = t.get("fraction of phases sweeping the SC", "b-fraction")
+    pc = (hv.Curve((fr["x"], fr["y"]), "f / f_crit", "fraction of phases sweeping the SC")
+          .opts(color=BLUE, marker="o", ms=3) * hv.VLine(1.0).opts(color=RED, linestyle="--")
+          ).opts(title="(b') swept for every phase from f = f_crit on", fig_size=FIG_SIZE,
+                 show_grid=True)
+    return hv.Layout([pa, pb, pc]).cols(3)
+
+
+def fig6(t: Table):
+    pats = []
+    for panel, name in (("a", "BLWGN f_cut = 50 mHz"), ("b", "1/f² f_r = 50 mHz")):
+        n = t.get("nominal spiral", panel, sort=False)
+        j = t.get(name, panel, sort=False)
+        pats.append((hv.Path([np.column_stack([n["x"], n["y"]])], ["x", "y"],
+                             label="nominal").opts(color=GREY, linewidth=0.6)
+                     * hv.Path([np.column_stack([j["x"], j["y"]])], ["x", "y"], label=name)
+                     .opts(color=BLUE if panel == "a" else GREEN, linewidth=0.8))
+                    .opts(title=f"({panel}) {name}", aspect="equal", fig_size=FIG_SIZE,
+                          legend_position="top_right", xlabel="x [µrad]", ylabel="y [µrad]"))
+    lz = t.get("ACF 1/f² (Wiener–Khinchin)", "c")
+    tp = _mark_x(t, "T_pass", "c")
+    # (app.plots.acf_overlay draws a log-τ view; here the paper's linear τ with the T_pass band)
+    layers = [hv.Curve((lz["x"], lz["y"]), "tau", "rho", label="ACF 1/f² (Wiener–Khinchin)")
+              .opts(color=GREEN), hv.VSpan(0, tp).opts(facecolor=RED, alpha=0.15),
+              hv.VLine(tp).opts(color=RED, linestyle="--")]
+    for name, c in (("ACF BLWGN (Wiener–Khinchin)", BLUE), ("ACF BLWGN (generated series)", BLUE),
+                    ("ACF 1/f² (generated series)", GREEN)):
+        d = t.get(name, "c")
+        el = (hv.Scatter((d["x"], d["y"]), "tau", "rho", label=name).opts(color=c, s=8)
+              if "generated" in name else
+              hv.Curve((d["x"], d["y"]), "tau", "rho", label=name).opts(color=c))
+        layers.append(el)
+    pc = hv.Overlay(layers).opts(title="(c) ACFs; red band: T_pass = 4 s", xlabel="τ [s]", ylabel="ρ(τ)",
+                                 fig_size=FIG_SIZE, legend_position="top_right", logx=False,
+                                 fontsize={"legend": 6, "title": 8})
+    th = t.get("PSD theory", "d")
+    w = t.get("PSD 1/f² pattern (Welch)", "d")
+    vd = ViewData(view="spectrum", x_label="f [Hz]", y_label="PSD [µrad²/Hz]")
+    vd.curves["PSD S₁(f)"] = (th["x"], th["y"])
+    vd.vlines["f_r"] = 0.05
+    psd = plots.psd_overlay(vd, backend="matplotlib")
+    pd_ = (hv.Curve((w["x"], w["y"]), "f", "psd", label="Welch of the 1/f² pattern")
+           .opts(color=GREEN, alpha=0.8) * psd).opts(
+        title="(d) PSD of the 1/f² pattern (theory: blue)", fig_size=FIG_SIZE,
+        legend_position="bottom_left", logx=True, logy=True, xlabel="f [Hz]",
+        ylabel="PSD [µrad²/Hz]")
+    return hv.Layout(pats + [pc, pd_]).cols(2)
+
+
+def fig7(t: Table):
+    out = []
+    for panel in t.panels():
+        base = _sweep(t, "rms", ["analytic (Eq. 6)"], panel, x_label="jitter RMS σ [µrad]")
+        layers = [_mc(t, n, panel, "rms") for n in ("LIM BLWGN", "NLPM BLWGN", "NLPM 1/f²")
+                  if t.has(n, panel)]
+        out.append(_compose(base, layers, panel, legend="bottom_right"))
+    return hv.Layout(out).cols(3)
+
+
+def _fcut_panel(t, panel, title, mc_names, curve_names, logy=True, marks="mark", t_ints=(1, 2)):
+    vl = {"f_crit": _mark_x(t, "f_crit", marks)} if t.has("f_crit", marks) else {}
+    for ti in t_ints:
+        if t.has(f"f_ny ({ti} s)", marks):
+            vl[f"f_ny {ti} s"] = _mark_x(t, f"f_ny ({ti} s)", marks)
+    for dof in (1, 2):
+        if t.has(f"f_min ({dof} dof)", marks):
+            vl[f"f_min {dof} dof"] = _mark_x(t, f"f_min ({dof} dof)", marks)
+    names = [n for n in curve_names if t.has(n, panel)]
+    base = _sweep(t, "fcut", names, panel, x_label="f_cut [Hz]", vlines=vl)
+    layers = [_mc(t, n, panel) for n in mc_names if t.has(n, panel)]
+    ov = _compose(base, layers, title, logx=logy, logy=logy, legend="bottom_left")
+    if not logy:
+        ov = ov.opts(logy=False, ylim=(0, None), backend="matplotlib")
+    return ov
+
+
+def fig8(t: Table):
+    mc = ["LIM 1 s", "LIM 2 s", "NLPM-1dof 1 s", "NLPM-1dof 2 s", "HSM-1dof"]
+    curves = ["analytic (σ up to f_crit)", "window product, 4 windows (1 s)",
+              "window product, 2 windows (2 s)"]
+    return _fcut_panel(t, None, "M1, LSD 124 µrad/√Hz, fixed R_d", mc, curves)
+
+
+def fig9(t: Table):
+    mc = ["NLPM-1dof 1 s", "NLPM-2dof 1 s", "NLPM-1dof 2 s", "NLPM-2dof 2 s", "HSM-1dof"]
+    log = _fcut_panel(t, None, "NLPM 1-dof vs 2-dof (log)", mc, ["analytic (σ up to f_crit)"])
+    lin = _fcut_panel(t, None, "NLPM 1-dof vs 2-dof (linear, as the paper)", mc,
+                      ["analytic (σ up to f_crit)"], logy=False)
+    return hv.Layout([lin, log]).cols(2)
+
+
+def fig10(t: Table):
+    out = []
+    for panel, lsd in (("a", 150), ("b", 300)):
+        mc = [n for n in t.series_names(panel) if t.get(n, panel)["trials"].max() > 0]
+        curves = [n for n in t.series_names(panel) if n.startswith(("analytic", "window"))]
+        out.append(_fcut_panel(t, panel, f"({panel}) LSD {lsd} µrad/√Hz", mc, curves,
+                               marks=f"mark-{panel}").opts(logx=False, backend="matplotlib"))
+    return hv.Layout(out).cols(2)
+
+
+def fig11(t: Table):
+    out = []
+    for mode in ("fixed_ecrit", "fixed_rd"):
+        names = [n for n in t.series_names(mode)]
+        layers = [_mc(t, n, mode) for n in names]
+        layers = [x for x in layers if x is not None]
+        if not layers:
+            continue
+        ov = layers[0]
+        for x in layers[1:]:
+            ov = ov * x
+        out.append(ov.opts(title=f"NLPM, {mode.replace('_', ' ')}", logx=True, logy=True,
+                           show_grid=True, fig_size=FIG_SIZE, xlabel="f_cut [Hz]",
+                           ylabel="P_fail", legend_position="bottom_left"))
+    return hv.Layout(out).cols(2)
+
+
+RENDERERS = {1: fig1, 2: fig2, 3: fig3, 4: fig4, 5: fig5, 6: fig6, 7: fig7, 8: fig8, 9: fig9,
+             10: fig10, 11: fig11}
+
+
+def render(out_dir: str, numbers=None) -> list[str]:
+    """Render ``figN.png`` for every ``figN.csv`` in ``out_dir``; return the problems."""
+    problems = []
+    for n in numbers or RENDERERS:
+        csv_path = os.path.join(out_dir, f"fig{n}.csv")
+        if not os.path.exists(csv_path):
+            continue
+        try:
+            obj = RENDERERS[n](Table.from_csv(csv_path))
+            obj = obj.opts(title=f"Fig. {n}: {FIGURES[n].title}", backend="matplotlib") \
+                if isinstance(obj, hv.Layout) else obj
+            hv.save(obj, os.path.join(out_dir, f"fig{n}.png"), fmt="png", backend="matplotlib",
+                    dpi=110)
+        except Exception as exc:  # keep rendering the others; the CLI reports the failure
+            problems.append(f"fig{n}: {type(exc).__name__}: {exc}")
+    return problems
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv:
+        print("usage: python -m app.figures_render DIR [N ...]", file=sys.stderr)
+        return 2
+    problems = render(argv[0], [int(a) for a in argv[1:]] or None)
+    for p in problems:
+        print(p, file=sys.stderr)
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
