@@ -1,0 +1,135 @@
+"""Sub-command ``figures``: reproduce the seed's figures, quoted numbers and claims.
+
+    linkacq figures --out DIR [--quick] [--seed S] [--trials N] [--workers W] [--dask ADDR]
+
+writes ``figN.csv`` (tidy plotted data), ``figN.png``, ``report.md``, ``meta.json`` and
+``claims.json`` into DIR.  The data and the claims come from :mod:`linkacq.figures`; the PNGs
+are drawn by ``python -m app.figures_render DIR`` in a subprocess, so that the core package
+never imports a plotting library.  ``--quick`` uses few points and trials (a few minutes on two
+cores); the default uses 6E4 trials per Monte Carlo point, as the seed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+
+from ..cli import CLIError
+
+__all__ = ["register"]
+
+#: Seconds the PNG rendering subprocess may take.
+RENDER_TIMEOUT_S = 600
+
+
+def _nonneg_int(name):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} = {text!r} is not an integer") from None
+        if v < 0:
+            raise argparse.ArgumentTypeError(f"{name} = {v} is out of range: must be >= 0")
+        return v
+    return parse
+
+
+def _figure_list(text):
+    try:
+        nums = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"figures = {text!r}: give numbers like 1,2,8") from None
+    from ..figures import FIGURES
+
+    bad = [n for n in nums if n not in FIGURES]
+    if bad or not nums:
+        raise argparse.ArgumentTypeError(
+            f"figures = {text!r}: choose from {', '.join(map(str, FIGURES))}")
+    return nums
+
+
+def register(sub) -> None:
+    p = sub.add_parser("figures", help="reproduce the paper's figures, numbers and claims",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--quick", action="store_true",
+                   help="few points and 2000 trials per Monte Carlo point (CI; a few minutes)")
+    p.add_argument("--seed", type=_nonneg_int("seed"), default=0,
+                   help="non-negative integer run seed (default 0)")
+    p.add_argument("--trials", type=_nonneg_int("trials"), default=0,
+                   help="trials per Monte Carlo point (default 60000, quick 2000)")
+    p.add_argument("--workers", type=_nonneg_int("workers"), default=0,
+                   help="local worker processes (default: all CPU cores)")
+    p.add_argument("--dask", metavar="ADDR", default=None,
+                   help="run the Monte Carlo on a Dask scheduler at ADDR (needs the Dask "
+                        "executor of linkacq.montecarlo)")
+    p.add_argument("--figures", type=_figure_list, default=None, metavar="LIST",
+                   help="only these figures, e.g. 1,2,8 (default all)")
+    p.add_argument("--no-render", action="store_true", help="skip the PNG rendering")
+    p.set_defaults(func=_run)
+
+
+def _dask_executor(addr):
+    """The Dask executor of linkacq.montecarlo, or a clear error if this version has none."""
+    from .. import montecarlo
+
+    for name in ("dask_executor", "DaskExecutor"):
+        factory = getattr(montecarlo, name, None)
+        if callable(factory) and getattr(factory, "__doc__", None):
+            try:
+                return factory(addr)
+            except Exception as exc:  # connection errors etc.: one line for the user
+                raise CLIError(f"--dask {addr}: cannot connect ({type(exc).__name__}: {exc})") from None
+    raise CLIError(f"--dask {addr}: this linkacq has no Dask executor "
+                   "(linkacq.montecarlo.dask_executor / DaskExecutor); run without --dask")
+
+
+def _render(out_dir) -> str:
+    """Run the PNG renderer in a subprocess; return a one-line status for the report."""
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = dict(os.environ)
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.setdefault("MPLBACKEND", "Agg")
+    t0 = time.perf_counter()
+    try:
+        r = subprocess.run([sys.executable, "-m", "app.figures_render", os.path.abspath(out_dir)],
+                           capture_output=True, text=True, env=env, timeout=RENDER_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        return f"failed: timed out after {RENDER_TIMEOUT_S} s"
+    dt = time.perf_counter() - t0
+    if r.returncode != 0:
+        tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["?"]
+        return f"failed (exit {r.returncode}): {tail[0][:200]}"
+    return f"python -m app.figures_render, {dt:.1f} s"
+
+
+def _run(args) -> int:
+    from .. import figures
+
+    executor = "process"
+    if args.dask:
+        executor = _dask_executor(args.dask)
+    cfg = figures.Config(quick=args.quick, seed=args.seed, trials=args.trials or None,
+                         executor=executor, workers=args.workers or None,
+                         progress=lambda m: print(f"[figures] {m}", file=sys.stderr, flush=True))
+    t0 = time.perf_counter()
+    try:
+        meta = figures.run_all(args.out, cfg, args.figures)
+    except OSError as exc:
+        raise CLIError(f"--out {args.out}: {exc.strerror or exc}") from None
+    meta["render"] = "skipped (--no-render)" if args.no_render else _render(args.out)
+    meta["elapsed_s"] = time.perf_counter() - t0
+    text, summary = figures.finish(args.out, meta)
+    n = {"agrees": 0, "differs": 0, "inconclusive": 0}
+    for cl in summary["claims"].values():
+        for c in cl:
+            n[c["verdict"]] += 1
+    print(f"wrote {args.out}/report.md: {len(meta['figures'])} figures, claims {n['agrees']} "
+          f"agree / {n['differs']} differ / {n['inconclusive']} inconclusive, "
+          f"{len(summary['quoted'])} quoted numbers; {meta['elapsed_s']:.1f} s "
+          f"(Monte Carlo {meta['mc_elapsed_s']:.1f} s, {meta['mc_points']} points); "
+          f"rendering: {meta['render']}")
+    return 0

@@ -1,0 +1,245 @@
+"""Reproduction command: files, report contents, and verdicts that follow the data."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from linkacq import analytic
+from linkacq import figures as F
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+# ---------------------------------------------------------------------------------------------
+# the whole --quick command, as CI runs it (one subprocess for the module)
+# ---------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("figs") / "out"
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    r = subprocess.run([sys.executable, "-m", "linkacq", "figures", "--out", str(out), "--quick",
+                        "--seed", "3"], capture_output=True, text=True, cwd=ROOT, env=env,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return out, r
+
+
+@pytest.mark.timeout(900)
+def test_quick_run_writes_every_file(quick_run):
+    out, r = quick_run
+    for n in F.FIGURES:
+        assert (out / f"fig{n}.csv").stat().st_size > 0
+        assert (out / f"fig{n}.png").stat().st_size > 1000, f"fig{n}.png missing or empty"
+    assert (out / "report.md").exists() and (out / "meta.json").exists()
+    assert "wrote" in r.stdout
+
+
+@pytest.mark.timeout(900)
+def test_quick_csvs_parse_as_tidy_tables(quick_run):
+    out, _ = quick_run
+    for n in F.FIGURES:
+        header = (out / f"fig{n}.csv").read_text(encoding="utf-8").splitlines()[0]
+        assert header.split(",") == F.COLUMNS
+        t = F.Table.from_csv(out / f"fig{n}.csv")
+        assert len(t) > 0 and t.series_names()
+
+
+@pytest.mark.timeout(900)
+def test_report_lists_every_figure_and_number(quick_run):
+    out, _ = quick_run
+    text = (out / "report.md").read_text(encoding="utf-8")
+    tables = {n: F.Table.from_csv(out / f"fig{n}.csv") for n in F.FIGURES}
+    for n in F.FIGURES:
+        assert f"## Figure {n} " in text
+        assert f"](fig{n}.png)" in text
+    for q in F.quoted_numbers(tables):
+        assert q.quantity in text
+    # the quantities the brief names are all there
+    for key in ("rd2", "trev-m1", "trev-m2", "fcrit-m1", "fcrit-m2", "rxx-m2", "rxx-m2x4",
+                "gamma-min", "tol-rd", "tol-urad", "vr", "vr-cm", "acf60", "tpass", "fmin-a",
+                "fmin-b", "fny-1", "fny-2"):
+        assert key in {q.key for q in F.quoted_numbers(tables)}
+    assert "runtime" in text and "Quick mode" in text
+
+
+@pytest.mark.timeout(900)
+def test_report_verdicts_are_those_of_the_csv_data(quick_run):
+    out, _ = quick_run
+    summary = json.loads((out / "claims.json").read_text(encoding="utf-8"))
+    for n in F.FIGURES:
+        t = F.Table.from_csv(out / f"fig{n}.csv")
+        again = [dict(key=c.key, verdict=c.verdict) for c in F.evaluate_claims(n, t)]
+        assert again == summary["claims"][str(n)]
+        assert all(c["verdict"] in ("agrees", "differs", "inconclusive") for c in again)
+
+
+@pytest.mark.timeout(900)
+def test_quoted_errata_verdicts(quick_run):
+    out, _ = quick_run
+    tables = {n: F.Table.from_csv(out / f"fig{n}.csv") for n in F.FIGURES}
+    q = {x.key: x for x in F.quoted_numbers(tables)}
+    assert q["rd2"].verdict == "agrees"
+    assert q["trev-m1"].verdict == "agrees" and q["trev-m2"].verdict == "agrees"
+    assert q["tol-rd"].verdict == "differs: explained by erratum 5"
+    assert abs(q["tol-rd"].value - 0.327) < 2e-3
+    assert q["vr"].verdict == "differs: explained by erratum 3"
+    assert q["acf60"].verdict == "differs: explained by erratum 7"
+    assert not any(x.verdict == "differs: unexplained" for x in q.values())
+
+
+# ---------------------------------------------------------------------------------------------
+# claims flip when the data they read change (no Monte Carlo needed)
+# ---------------------------------------------------------------------------------------------
+CFG = F.Config(quick=True, seed=1)
+
+
+def _build(n):
+    return F.build_figure(n, CFG, F.MCRunner(CFG))
+
+
+def _verdict(n, table, key):
+    return {c.key: c.verdict for c in F.evaluate_claims(n, table)}[key]
+
+
+def test_fig1_rd2_follows_the_data():
+    t = _build(1)
+    assert _verdict(1, t, "rd2") == "agrees"
+    assert _verdict(1, t.scale("R_d(n), y_int = w/2", 0.9, "b"), "rd2") == "differs"
+
+
+def test_fig2_tolerable_jitter_is_read_off_the_curve():
+    t = _build(2)
+    assert _verdict(2, t, "tolerable") == "differs"  # 0.327 R_d, erratum 5
+    shifted = t.scale("drift +R_d/4 (beam outward)", 0.31 / 0.327, columns=("x",))
+    assert _verdict(2, shifted, "tolerable") == "agrees"
+    assert _verdict(2, t, "drift") == "agrees"
+    swapped = t.scale("drift +R_d/4 (beam outward)", 1e-3)
+    assert _verdict(2, swapped, "drift") == "differs"
+
+
+def test_fig3_overlap_follows_the_lines():
+    t = _build(3)
+    assert _verdict(3, t, "overlap") == "agrees"
+    wide = t.scale("detection radius", 1.6, panel="drift +3R_d/4", columns=("x",))
+    assert _verdict(3, wide, "overlap") == "differs"
+
+
+def test_fig5_and_fig6_claims_follow_the_data():
+    t5 = _build(5)
+    assert _verdict(5, t5, "windows") == "agrees"
+    assert _verdict(5, t5.scale("window energy / E_crit, low-frequency jitter", 3.0, "a-energy"),
+                    "windows") == "differs"
+    assert _verdict(5, t5, "fcrit") == "agrees"
+    t6 = _build(6)
+    assert _verdict(6, t6, "lorentz-60") == "differs"  # erratum 7
+    assert _verdict(6, t6.scale("ACF 1/f² (Wiener–Khinchin)", 0.6 / 0.2846, "c"),
+                    "lorentz-60") == "agrees"
+    assert _verdict(6, t6, "psd") == "agrees"
+    assert _verdict(6, t6.scale("PSD 1/f² pattern (Welch)", 2.0, "d"), "psd") == "differs"
+
+
+def _mc_table(series: dict, marks=True):
+    """A synthetic f_cut table: {name: [(x, p, trials)]} plus the marks the claims read."""
+    t = F.Table()
+    for name, pts in series.items():
+        for x, p, n in pts:
+            lo, hi = F._wilson(round(p * n), n)
+            t.add(name, x, p, y_lo=lo, y_hi=hi, trials=n, failures=round(p * n))
+    if marks:
+        t.add("f_crit", [0.125, 0.125], [0, 1], panel="mark")
+    return t
+
+
+def test_fig9_dof_claims_follow_the_counts():
+    n = 100_000
+    f = [0.05, 0.125, 0.25, 0.5, 1.0]
+    one = [(x, p, n) for x, p in zip(f, [0.02, 0.05, 0.02, 0.01, 0.005])]
+    two_above = [(x, p * (1.0 if x <= 0.125 else 1.5), n) for x, p, _ in one]
+    t = _mc_table({"NLPM-1dof 1 s": one, "NLPM-2dof 1 s": two_above,
+                   "NLPM-1dof 2 s": one, "NLPM-2dof 2 s": two_above})
+    assert _verdict(9, t, "above-1") == "agrees"
+    assert _verdict(9, t, "equal-1") == "agrees"
+    t2 = t.scale("NLPM-2dof 1 s", 0.5)
+    assert _verdict(9, t2, "above-1") == "differs"
+    assert _verdict(9, t2, "equal-1") == "differs"
+    few = _mc_table({"NLPM-1dof 1 s": [(x, p, 200) for x, p, _ in one],
+                     "NLPM-2dof 1 s": [(x, p, 200) for x, p, _ in two_above],
+                     "NLPM-1dof 2 s": one, "NLPM-2dof 2 s": two_above})
+    assert _verdict(9, few, "above-1") == "inconclusive"  # overlapping intervals
+
+
+def test_fig8_peak_claim_follows_the_counts():
+    n = 100_000
+    f = [0.05, 0.125, 0.25, 0.5, 1.0]
+    peak = [(x, p, n) for x, p in zip(f, [0.015, 0.05, 0.02, 0.004, 0.002])]
+    t = _mc_table({"LIM 1 s": peak})
+    c = F._peak_claim(8, t, "LIM 1 s", 0.125)
+    assert c.verdict == "agrees" and c.numbers["f_cut of the maximum [Hz]"] == 0.125
+    late = _mc_table({"LIM 1 s": [(x, p, n) for x, p in zip(f, [0.015, 0.02, 0.02, 0.06, 0.002])]})
+    assert F._peak_claim(8, late, "LIM 1 s", 0.125).verdict == "differs"
+
+
+def test_fig11_fixed_ecrit_claim_follows_the_counts():
+    n = 100_000
+    t = F.Table()
+    for mode, (p1, p2) in (("fixed_ecrit", (0.02, 0.01)), ("fixed_rd", (0.01, 0.02))):
+        for x in (0.05, 0.25, 0.5):
+            for name, p in (("NLPM 1 s", p1), ("NLPM 2 s", p2)):
+                lo, hi = F._wilson(p * n, n)
+                t.add(name, x, p, panel=mode, y_lo=lo, y_hi=hi, trials=n, failures=p * n)
+    assert _verdict(11, t, "fixed_ecrit") == "agrees"
+    assert _verdict(11, t, "fixed_rd") == "agrees"
+    assert _verdict(11, t.scale("NLPM 1 s", 0.25, "fixed_ecrit"), "fixed_ecrit") == "differs"
+
+
+# ---------------------------------------------------------------------------------------------
+# pieces
+# ---------------------------------------------------------------------------------------------
+def test_correlated_chain_reduces_to_eq6_and_falls_with_rho():
+    s, rd, d = 22.4, 25.0, 48.0
+    p0 = F.correlated_chain_p_fail(s, rd, d, 0.0)
+    ref = float(analytic.p_fail(s, rd, d, n_tracks=8))
+    assert abs(p0 / ref - 1) < 2e-3
+    ps = F.correlated_chain_p_fail(s, rd, d, [0.0, 0.4, 0.8, 0.95])
+    assert np.all(np.diff(ps) < 0)
+    assert ps[-1] > 0.0  # erratum 8: full correlation does not give zero
+
+
+def test_quoted_verdict_rules():
+    q = F.Quoted("k", "q", 0.31, "R_d", 0.327, "s", erratum=5)
+    assert q.verdict == "differs: explained by erratum 5"
+    q = F.Quoted("k", "q", 0.31, "R_d", 0.327, "s")
+    assert q.verdict == "differs: unexplained"
+    assert F.Quoted("k", "q", 102.0, "s", 101.7, "s", digits=0).verdict == "agrees"
+    assert F.Quoted("k", "q", 0.8, "Hz", 0.81, "s", digits=1).verdict == "agrees"
+    assert F.Quoted("k", "q", 0.8, "Hz", math.nan, "s").verdict == "inconclusive"
+
+
+def test_table_csv_round_trip(tmp_path):
+    t = F.Table().add("a b", [1.0, 2.0], [3.0, math.nan], panel="p", trials=5)
+    t.to_csv(tmp_path / "x.csv")
+    u = F.Table.from_csv(tmp_path / "x.csv")
+    assert u.series_names() == ["a b"] and u.panels() == ["p"]
+    d = u.get("a b")
+    assert d["y"][0] == 3.0 and math.isnan(d["y"][1]) and d["trials"][0] == 5
+
+
+def test_dask_flag_without_executor_is_a_clear_error(tmp_path):
+    from linkacq import montecarlo
+
+    if hasattr(montecarlo, "dask_executor") or hasattr(montecarlo, "DaskExecutor"):
+        pytest.skip("this linkacq has a Dask executor")
+    r = subprocess.run([sys.executable, "-m", "linkacq", "figures", "--out", str(tmp_path),
+                        "--quick", "--dask", "tcp://127.0.0.1:1"], capture_output=True,
+                       text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 2
+    assert re.search(r"--dask .*no Dask executor", r.stderr)
