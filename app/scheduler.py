@@ -1,6 +1,7 @@
 """Monte Carlo scheduling for the dashboard (no GUI import).
 
-* ONE process pool per server process (``os.cpu_count()`` workers, created lazily) shared by all
+* ONE process pool per server process (``os.cpu_count() − 1`` workers at nice 10, created lazily; one
+  core stays with the server so the UI keeps up) shared by all
   sessions: the global limit on MC worker processes.
 * A per-session queue of jobs (one job = one batch of trials of one sweep point); the scheduler
   hands free workers to sessions round-robin, so several sessions share the machine fairly.
@@ -43,9 +44,14 @@ MAX_BATCHES = 20
 _CANCEL = None  # shared-memory epochs, one per session slot (set in workers by the initializer)
 
 
-def _init_worker(arr) -> None:
+def _init_worker(arr, nice: int = 0) -> None:
     global _CANCEL
     _CANCEL = arr
+    if nice:
+        try:  # MC workers yield the CPU to the server process: the UI stays responsive
+            os.nice(nice)
+        except OSError:
+            pass
 
 
 def run_path() -> str:
@@ -129,7 +135,8 @@ class Scheduler:
 
     def __init__(self, max_workers: int | None = None,
                  executor_factory: Callable[[], Executor] | None = None, run: str | None = None):
-        self.max_workers = max_workers or os.cpu_count() or 1
+        # one core stays with the server process (widgets, plots) where there are several
+        self.max_workers = max_workers or max(1, (os.cpu_count() or 1) - 1)
         self._factory = executor_factory
         self.run_path = run or run_path()
         self._executor: Executor | None = None
@@ -162,7 +169,7 @@ class Scheduler:
                 self._cancel_arr = ctx.RawArray("q", N_SLOTS)
                 self._executor = ProcessPoolExecutor(self.max_workers, mp_context=ctx,
                                                      initializer=_init_worker,
-                                                     initargs=(self._cancel_arr,))
+                                                     initargs=(self._cancel_arr, 10))
             self._thread = threading.Thread(target=self._loop, name="linkacq-mc-dispatch",
                                             daemon=True)
             self._thread.start()
