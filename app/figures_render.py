@@ -36,7 +36,7 @@ def _color(name: str) -> str:
     n = name.lower()
     if "2 dof" in n or "2-dof" in n:
         return BLUE if "1 s" in n or "hsm" in n else RED
-    if n.startswith("hsm") or "analytic" in n or "uncorrelated" in n:
+    if n.startswith(("hsm", "mc hsm 1")) or "analytic" in n or "uncorrelated" in n:
         return BLACK
     if "1/f" in n:
         return GREEN
@@ -152,10 +152,9 @@ def fig1(t: Table):
             * hv.Curve((circ["x"], circ["y"]), label="circle of radius R_d (HSM)")
             .opts(color=BLACK, linestyle=":"))
     left = (left * fine).opts(legend_position="bottom_right")
-    right = (hv.Curve((b["x"], b["y"]), "window n", "R_d(n)/R_d", label="y_int = w/2 (M1)")
-             .opts(color=BLUE, marker="o")
-             ).opts(title=f"(b) R_d(n): R_d(2) = {b['y'][1]:.4f} R_d", fig_size=FIG_SIZE,
-                    show_grid=True, legend_position="top_right")
+    right = hv.Curve((b["x"], b["y"]), "window n", "R_d(n)/R_d", label="y_int = w/2 (M1)").opts(
+        color=BLUE, marker="o", title=f"(b) R_d(n): R_d(2) = {b['y'][1]:.4f} R_d",
+        fig_size=FIG_SIZE, show_grid=True)
     return hv.Layout([left, right]).cols(2)
 
 

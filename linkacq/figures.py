@@ -66,7 +66,9 @@ _NUM = COLUMNS[2:]
 
 #: Trials per Monte Carlo point: default (the seed's 6E4 to 12E4) and --quick.
 DEFAULT_TRIALS = 60_000
-QUICK_TRIALS = 2_000
+QUICK_TRIALS = 1_500
+#: --quick trials of the costly high-jitter points of Fig. 10.
+QUICK_TRIALS_FIG10 = 500
 
 RD = 135.0  # M1 R_d [µrad]
 GAMMA = 67.5  # M1 γ [µrad/s]
@@ -616,7 +618,7 @@ def _fig4(cfg: Config, mc: MCRunner) -> Table:
         rr = np.exp(-2 * math.pi * f_r * 2 * math.pi * radii / gi)
         exact.append(float(np.sum(wl * np.interp(rr, rho_grid, p_grid))))
     t.add("exact AR(1) track chain (frozen passages)", g, exact)
-    factors = [0.1, 0.5, 1.0, 4.0] if cfg.quick else [0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0]
+    factors = [0.25, 1.0, 4.0] if cfg.quick else [0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0]
     for dof, name in ((1, "MC HSM 1 dof"), (2, "MC HSM 2 dof")):
         for fct in factors:
             sc = m2.replace(scan_speed=m2.scan_speed * fct, dof=dof)
@@ -742,7 +744,7 @@ def _fcut_grid(cfg, kind):
     if kind == "53":
         return ([0.05, 0.125, 0.25, 0.5, 1.0] if cfg.quick else
                 [0.025, 0.05, 0.08, 0.125, 0.18, 0.25, 0.35, 0.5, 0.7, 1.0])
-    return ([0.125, 0.4, 0.8, 1.4, 2.0] if cfg.quick else
+    return ([0.125, 0.4, 0.8] if cfg.quick else
             [0.05, 0.125, 0.25, 0.4, 0.6, 0.8, 1.0, 1.4, 2.0])
 
 
@@ -769,12 +771,20 @@ def _fig8(cfg: Config, mc: MCRunner) -> Table:
         for fc in fs:
             sc = base.replace(f_cut=fc, integration_time=ti)
             t.add_mc(f"LIM {ti:g} s", fc, mc.run(sc.replace(model="lim")))
-            t.add_mc(f"NLPM-1dof {ti:g} s", fc, mc.run(sc.replace(model="nlpm")))
-    hs = [x for x in fs if x <= 0.5] if cfg.quick else fs
+            if _nlpm_affordable(cfg, fc, ti):
+                t.add_mc(f"NLPM-1dof {ti:g} s", fc, mc.run(sc.replace(model="nlpm")))
+    hs = [x for x in fs if x <= 0.25] if cfg.quick else fs
     for fc in hs:
         t.add_mc("HSM-1dof", fc, mc.run(base.replace(f_cut=fc, model="hsm")))
     _marks(t, [1.0, 2.0])
     return t
+
+
+def _nlpm_affordable(cfg, f_cut, t_int, dof=1):
+    """--quick: the NLPM/HSM cost grows steeply with f_cut; keep the cheap points only."""
+    if not cfg.quick:
+        return True
+    return f_cut <= (0.5 if (t_int == 1.0 and dof == 1) else 0.25)
 
 
 def _marks(t, t_ints, panel="mark"):
@@ -790,12 +800,14 @@ def _fig9(cfg: Config, mc: MCRunner) -> Table:
     _analytic_fcut(t, LSD_53, f, asymptote=False)
     base = preset("sec5.3")
     fs = _fcut_grid(cfg, "53")
-    for ti in (1.0, 2.0):
+    for ti in ((1.0,) if cfg.quick else (1.0, 2.0)):
         for fc in fs:
             sc = base.replace(f_cut=fc, integration_time=ti, model="nlpm")
-            t.add_mc(f"NLPM-1dof {ti:g} s", fc, mc.run(sc))
-            t.add_mc(f"NLPM-2dof {ti:g} s", fc, mc.run(sc.replace(dof=2)))
-    hs = [x for x in fs if x <= 0.5] if cfg.quick else fs
+            if _nlpm_affordable(cfg, fc, ti):
+                t.add_mc(f"NLPM-1dof {ti:g} s", fc, mc.run(sc))
+            if _nlpm_affordable(cfg, fc, ti, dof=2):
+                t.add_mc(f"NLPM-2dof {ti:g} s", fc, mc.run(sc.replace(dof=2)))
+    hs = [x for x in fs if x <= 0.25] if cfg.quick else fs
     for fc in hs:
         t.add_mc("HSM-1dof", fc, mc.run(base.replace(f_cut=fc, model="hsm")))
     _marks(t, [1.0, 2.0])
@@ -807,18 +819,24 @@ def _fig10(cfg: Config, mc: MCRunner) -> Table:
     f = np.linspace(0.02, 2.0, 100)
     fs = _fcut_grid(cfg, "54")
     t_ints = (1.0,) if cfg.quick else (1.0, 2.0)
+    # --quick: only the series of the f_min claims (2-dof in a, 1-dof in b), 500 trials
+    n_q = QUICK_TRIALS_FIG10 if cfg.quick else None
     for panel, lsd in (("a", 150.0), ("b", 300.0)):
         _analytic_fcut(t, lsd, f, panel=panel, t_ints=t_ints)
         base = preset("sec5.4-150" if lsd == 150 else "sec5.4-300")
         for ti in t_ints:
             for fc in fs:
                 sc = base.replace(f_cut=fc, integration_time=ti, model="nlpm")
-                t.add_mc(f"NLPM-1dof {ti:g} s", fc, mc.run(sc.replace(dof=1)), panel=panel)
-                t.add_mc(f"NLPM-2dof {ti:g} s", fc, mc.run(sc.replace(dof=2)), panel=panel)
-                t.add_mc(f"LIM {ti:g} s", fc, mc.run(sc.replace(model="lim", dof=1)), panel=panel)
-        hs = [x for x in fs if x <= 0.8] if cfg.quick else fs
+                for dof in (1, 2):
+                    if cfg.quick and dof != (2 if panel == "a" else 1):
+                        continue
+                    t.add_mc(f"NLPM-{dof}dof {ti:g} s", fc, mc.run(sc.replace(dof=dof), n_q),
+                             panel=panel)
+                t.add_mc(f"LIM {ti:g} s", fc, mc.run(sc.replace(model="lim", dof=1), n_q),
+                         panel=panel)
+        hs = [x for x in fs if x <= 0.4] if cfg.quick else fs
         for fc in hs:
-            t.add_mc("HSM-1dof", fc, mc.run(base.replace(f_cut=fc, model="hsm", dof=1)),
+            t.add_mc("HSM-1dof", fc, mc.run(base.replace(f_cut=fc, model="hsm", dof=1), n_q),
                      panel=panel)
         for dof in (1, 2):
             fm = analytic.f_min(lsd, 2 * RD, dof=dof)
@@ -828,7 +846,7 @@ def _fig10(cfg: Config, mc: MCRunner) -> Table:
 
 def _fig11(cfg: Config, mc: MCRunner) -> Table:
     t = Table()
-    fs = [0.05, 0.25, 0.5, 1.0] if cfg.quick else [0.05, 0.125, 0.25, 0.5, 0.7, 1.0]
+    fs = [0.05, 0.25] if cfg.quick else [0.05, 0.125, 0.25, 0.5, 0.7, 1.0]
     for mode in ("fixed_ecrit", "fixed_rd"):
         base = preset("sec5.3", detection_mode=mode, reference_integration_time=2.0)
         for ti in (1.0, 2.0):
@@ -945,7 +963,8 @@ def _claims4(t: Table) -> list[Claim]:
                 "MC/exact chain": [float(a) for a in d["y"][ok] / e],
                 "heuristic/exact at max γ": float(heur["y"][-1] / ex["y"][-1])}
         out.append(Claim(4, "heuristic", "P_uc[1 − r_xx(T_rev)] is in fair agreement with the "
-                         "MC (1 dof)", v, nums, "fair = within the 95 % CI widened by 35 %"))
+                         "MC (1 dof)", v, nums, "fair = within the 95 % CI widened by 35 %; "
+                         "erratum 8: the heuristic falls too fast, the exact chain follows the MC"))
         lowest = _point(d, np.flatnonzero(ok)[0])
         p_uc = float(uc["y"][0])
         out.append(Claim(4, "uncorrelated", "At low scan speed the MC approaches the "
@@ -1104,21 +1123,22 @@ def _claims8(t: Table) -> list[Claim]:
                      "2 s, 4 for 1 s) from f_ny on", _combine(v_as), nums))
     # NLPM keeps decreasing beyond f_ny while LIM flattens (1 s: f_ny = 0.5 Hz)
     lim, nl = t.get("LIM 1 s"), t.get("NLPM-1dof 1 s")
-    i_ny = np.argmin(np.abs(lim["x"] - 0.5))
-    i_end = int(np.argmax(lim["x"]))
-    if i_end > i_ny and _mc_valid(lim)[[i_ny, i_end]].all() and _mc_valid(nl)[[i_ny, i_end]].all():
-        v = _lower(_point(nl, i_end), _point(nl, i_ny))
-        nums = {"NLPM(1 Hz)/NLPM(0.5 Hz)": nl["y"][i_end] / max(nl["y"][i_ny], 1e-300),
-                "LIM(1 Hz)/LIM(0.5 Hz)": lim["y"][i_end] / max(lim["y"][i_ny], 1e-300)}
+    ny_l, end_l = np.flatnonzero(np.isclose(lim["x"], 0.5)), np.flatnonzero(np.isclose(lim["x"], 1.0))
+    ny_n, end_n = np.flatnonzero(np.isclose(nl["x"], 0.5)), np.flatnonzero(np.isclose(nl["x"], 1.0))
+    if ny_l.size and end_l.size and ny_n.size and end_n.size:
+        v = _lower(_point(nl, end_n[0]), _point(nl, ny_n[0]))
+        nums = {"NLPM(1 Hz)/NLPM(0.5 Hz)": nl["y"][end_n[0]] / max(nl["y"][ny_n[0]], 1e-300),
+                "LIM(1 Hz)/LIM(0.5 Hz)": lim["y"][end_l[0]] / max(lim["y"][ny_l[0]], 1e-300)}
     else:
-        v, nums = "inconclusive", {}
+        v, nums = "inconclusive", {"note": "no NLPM point at 1 Hz (quick mode)"}
     out.append(Claim(8, "nlpm-falls", "Beyond f_ny the NLPM keeps decreasing (1 s)", v, nums))
     # 1 s below 2 s above f_crit (NLPM, fixed R_d)
     n1, n2 = t.get("NLPM-1dof 1 s"), t.get("NLPM-1dof 2 s")
-    m = n1["x"] > f_crit * 1.01
-    v = _lower(_pool(n1, m), _pool(n2, m))
-    out.append(Claim(8, "1s-below-2s", "Above f_crit P_fail(1 s) < P_fail(2 s) at fixed R_d", v,
-                     {"pooled NLPM 1 s": _pool(n1, m)[0], "pooled NLPM 2 s": _pool(n2, m)[0]}))
+    common = np.intersect1d(n1["x"][n1["x"] > f_crit * 1.01], n2["x"])
+    p1, p2 = _pool(n1, np.isin(n1["x"], common)), _pool(n2, np.isin(n2["x"], common))
+    out.append(Claim(8, "1s-below-2s", "Above f_crit P_fail(1 s) < P_fail(2 s) at fixed R_d",
+                     _lower(p1, p2), {"f_cut [Hz]": [float(x) for x in common],
+                                      "pooled NLPM 1 s": p1[0], "pooled NLPM 2 s": p2[0]}))
     # NLPM 1 s closer to HSM than NLPM 2 s
     h = t.get("HSM-1dof")
     common = [x for x in h["x"] if x > f_crit * 1.01]
@@ -1139,14 +1159,16 @@ def _claims9(t: Table) -> list[Claim]:
     f_crit = float(t.get("f_crit", "mark")["x"][0])
     for ti in (1, 2):
         d1, d2 = t.get(f"NLPM-1dof {ti} s"), t.get(f"NLPM-2dof {ti} s")
-        lo = d1["x"] <= f_crit * 1.01
-        a, b = _pool(d1, lo), _pool(d2, lo)
+        xs = np.intersect1d(d1["x"], d2["x"])
+        s1, s2 = (lambda m: np.isin(d1["x"], xs) & m(d1["x"])), (lambda m: np.isin(d2["x"], xs) & m(d2["x"]))
+        below = lambda x: x <= f_crit * 1.01  # noqa: E731
+        above = lambda x: x > f_crit * 1.01  # noqa: E731
+        a, b = _pool(d1, s1(below)), _pool(d2, s2(below))
         same = (math.isfinite(a[0]) and math.isfinite(b[0]) and a[1] <= b[2] and b[1] <= a[2])
         v = "agrees" if same else ("inconclusive" if not math.isfinite(a[0]) else "differs")
         out.append(Claim(9, f"equal-{ti}", f"{ti} s: 2-dof equals 1-dof up to f_crit", v,
                          {"pooled 1-dof (f ≤ f_crit)": a[0], "pooled 2-dof (f ≤ f_crit)": b[0]}))
-        hi = d1["x"] > f_crit * 1.01
-        a, b = _pool(d1, hi), _pool(d2, hi)
+        a, b = _pool(d1, s1(above)), _pool(d2, s2(above))
         out.append(Claim(9, f"above-{ti}", f"{ti} s: 2-dof lies above 1-dof beyond f_crit",
                          _lower(a, b), {"pooled 1-dof (f > f_crit)": a[0],
                                         "pooled 2-dof (f > f_crit)": b[0]}))
@@ -1188,10 +1210,8 @@ def _claims10(t: Table) -> list[Claim]:
         if ok.sum() >= 2:
             idx = np.flatnonzero(ok)
             v = _lower(_point(h, idx[-1]), _point(h, idx[0]))
-            n1 = t.get("NLPM-1dof 1 s", panel)
-            j = np.argmin(np.abs(n1["x"] - h["x"][idx[-1]]))
             nums = {"HSM first": h["y"][idx[0]], "HSM last": h["y"][idx[-1]],
-                    "f last [Hz]": h["x"][idx[-1]], "NLPM-1dof 1 s there": n1["y"][j]}
+                    "f first [Hz]": h["x"][idx[0]], "f last [Hz]": h["x"][idx[-1]]}
         else:
             v, nums = "inconclusive", {}
         out.append(Claim(10, f"hsm-{panel}", f"({panel}) HSM keeps decreasing with f_cut", v, nums))
@@ -1210,7 +1230,9 @@ def _claims10(t: Table) -> list[Claim]:
 
 
 def _claims11(t: Table) -> list[Claim]:
-    out = []
+    r1 = float(t.get("R_d at 1 s (fixed E_crit)", "radius")["y"][0])
+    out = [Claim(11, "radius", "Fixed E_crit implies a smaller R_d for 1 s than for 2 s "
+                 "(135 µrad)", "agrees" if r1 < RD else "differs", {"R_d(1 s) [µrad]": r1})]
     for mode, better, text in (("fixed_ecrit", ("2", "1"), "with fixed E_crit the longer "
                                 "integration time (2 s) is better"),
                                ("fixed_rd", ("1", "2"), "with fixed R_d the shorter (1 s) is "
@@ -1360,11 +1382,6 @@ def quoted_numbers(tables: dict[int, Table]) -> list[Quoted]:
     add("rms-2rd", "RMS at f_min equals the beam diameter 2R_d (Sec. 5.4)", 270.0, "µrad",
         float(spectra.BLWGN(lsd=150.0, f_cut=analytic.f_min(150.0, 2 * RD, dof=2)).rms(dof=2)),
         "spectra.BLWGN.rms(dof=2) at f_min", digits=0)
-    t11 = tables.get(11)
-    if t11 is not None:
-        add("rd-1s-ecrit", "R_d at 1 s with E_crit fixed at 2 s (Sec. 5.1; no number printed: "
-            "'smaller')", RD, "µrad", float(t11.get("R_d at 1 s (fixed E_crit)", "radius")["y"][0]),
-            "Fig. 11 data (Eq. 1)", digits=0)
     return q
 
 

@@ -196,6 +196,7 @@ def test_fig11_fixed_ecrit_claim_follows_the_counts():
             for name, p in (("NLPM 1 s", p1), ("NLPM 2 s", p2)):
                 lo, hi = F._wilson(p * n, n)
                 t.add(name, x, p, panel=mode, y_lo=lo, y_hi=hi, trials=n, failures=p * n)
+    t.add("R_d at 1 s (fixed E_crit)", [0.0], [123.2], panel="radius")
     assert _verdict(11, t, "fixed_ecrit") == "agrees"
     assert _verdict(11, t, "fixed_rd") == "agrees"
     assert _verdict(11, t.scale("NLPM 1 s", 0.25, "fixed_ecrit"), "fixed_ecrit") == "differs"
