@@ -112,7 +112,7 @@ def _compose(base, layers, title, logx=False, logy=True, legend="bottom_left", y
         if layer is not None:
             ov = ov * layer
     opts = dict(title=title, logx=logx, logy=logy, show_grid=True, legend_position=legend,
-                fig_size=FIG_SIZE, fontsize={"legend": 6, "title": 9, "labels": 8, "ticks": 7})
+                fig_size=FIG_SIZE, aspect=1.3, fontsize={"legend": 6, "title": 9, "labels": 8, "ticks": 7})
     if ylim:
         opts["ylim"] = ylim
     return ov.opts(**opts, backend="matplotlib")
