@@ -86,6 +86,7 @@ MIN_STEPS_PER_WINDOW = 4
 #: Growth factor of the bucket size ladder (block lengths are rounded up to it).
 _BUCKET_RATIO = 2.0 ** (1.0 / 3.0)
 _Z95 = 1.959963984540054
+_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -764,21 +765,33 @@ class ProcessExecutor(FuturesExecutor):
     """A local process pool (``workers`` processes, default ``os.cpu_count()``).
 
     Create one and pass it to several :func:`run` calls to keep the workers (and their cached
-    scenario plans) alive; ``executor="process"`` makes a fresh pool per run.  Workers are
-    forked when this process runs no other thread, else started from a fork server (safe with
-    the threads of a dashboard).
+    scenario plans) alive; ``executor="process"`` makes a fresh pool per run.  Workers come
+    from a fork server (safe with the threads of a dashboard) started with one BLAS thread
+    per process (unless the environment already says otherwise).
     """
 
     def __init__(self, workers: int | None = None):
         workers = _check_workers(workers)
-        methods = multiprocessing.get_all_start_methods()
-        if "fork" in methods and threading.active_count() == 1:
-            ctx = multiprocessing.get_context("fork")  # fastest start; safe without threads
-        elif "forkserver" in methods:
-            ctx = multiprocessing.get_context("forkserver")
-            ctx.set_forkserver_preload(["linkacq.montecarlo"])
-        else:  # pragma: no cover
-            ctx = multiprocessing.get_context("spawn")
+        # one BLAS thread per worker: the workers already fill the cores, and oversubscribed
+        # BLAS threads halved the throughput of two workers on two cores (benchmarks/bench_mc.py)
+        saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
+        for k in _BLAS_THREAD_VARS:
+            os.environ.setdefault(k, "1")
+        try:
+            if "forkserver" in multiprocessing.get_all_start_methods():
+                ctx = multiprocessing.get_context("forkserver")
+                ctx.set_forkserver_preload(["linkacq.montecarlo"])
+                from multiprocessing import forkserver
+
+                forkserver.ensure_running()  # inherits the environment set above
+            else:  # pragma: no cover
+                ctx = multiprocessing.get_context("spawn")
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         self.workers = workers
         super().__init__(cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx),
                          window=2 * workers, owns=True)

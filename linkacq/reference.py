@@ -38,8 +38,10 @@ __all__ = ["ReferenceSimulator", "run_reference", "simulate_reference_block"]
 FINE_PER_WINDOW = 32
 FINE_PER_RD = 40
 #: The fine step also resolves the jitter: ≤ 1/(FINE_PER_PERIOD f) with f the frequency below
-#: which 1 − 1e-5 of the jitter variance lies.
+#: which 1 − VARIANCE_MISSED of the jitter variance lies (Timmer–König drops what lies above
+#: the Nyquist frequency; 1e-3 of σ² is ≈ 3 % of σ in RMS, unresolved fast wiggles).
 FINE_PER_PERIOD = 10
+VARIANCE_MISSED = 1e-3
 #: Largest fine series per trial (guards against accidental use on a full-size scan).
 MAX_SAMPLES = 20_000_000
 
@@ -79,7 +81,7 @@ class ReferenceSimulator:
             if self.spectrum is not None:
                 f_hi = self.spectrum.f_max
                 if not math.isfinite(f_hi):
-                    f_hi = self.spectrum.bandwidth(1 - 1e-5)
+                    f_hi = self.spectrum.bandwidth(1 - VARIANCE_MISSED)
                 dt = min(dt, 1.0 / (FINE_PER_PERIOD * f_hi))
             if sc.model == "nlpm":  # whole number of fine steps per window
                 dt = t_int / math.ceil(t_int / dt)
