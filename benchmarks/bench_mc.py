@@ -46,7 +46,8 @@ def main():
         serial = r1.trials / (time.perf_counter() - t)
         t = time.perf_counter()
         pool = mc.ProcessExecutor(cores)
-        mc.run(sc, 2 * cores * 50, 2, executor=pool)  # start + warm the workers
+        spec = sc.to_spec()  # start the workers and warm their plan / sampler caches
+        list(pool.imap(mc.simulate_block, [(spec, 10**6 + i, 100, 0) for i in range(4 * cores)]))
         startup = time.perf_counter() - t
         t = time.perf_counter()
         r2 = mc.run(sc, args.trials, 1, executor=pool)
