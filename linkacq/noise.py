@@ -66,7 +66,11 @@ are sampled independently and summed, which is exact for a sum of independent pr
 
   Cost per row: O(M log M) for the FFT, ``M`` growing linearly with the row's span (gaps
   included) with a small constant (``Δ`` is 1 s for ``f_max = 0.25 Hz``), plus O(2K n) for the
-  interpolation.
+  interpolation.  Rows whose times lie on the ``dt_hint`` grid (the Monte Carlo's) take only
+  ``n_ph = Δ/dt_hint`` distinct lattice offsets: their kernel weights are evaluated once per
+  phase and row (polyphase table) and applied as a batched matrix product over the lattice
+  steps actually touched; it equals the per-sample kernel to round-off (time offsets within
+  1e-10 Δ of the grid, see the tests), so the error bounds below are unchanged.
 * Other components with infinite bandwidth cannot be sampled exactly: ``ValueError``.
 """
 
@@ -312,6 +316,8 @@ class JitterSampler:
         self.interpolation_error = 0.0
         self.lebesgue_constant = 1.0
         self._band_cov = None
+        self._grid_unit: float | None = None
+        self._grid_phases = 1
         if band:
             f_max = max(c.f_max for c in band)
             step = 1.0 / (q * f_max)
@@ -320,6 +326,10 @@ class JitterSampler:
                 step = dt_hint / math.ceil(dt_hint / step) if dt_hint >= step else \
                     dt_hint * math.floor(step / dt_hint)
             self.step = step
+            if dt_hint is not None:
+                # grid of the hinted times: Δ/n_ph (n_ph phases per lattice step, see _grid_rows)
+                self._grid_phases = max(1, int(round(step / dt_hint))) if dt_hint < step else 1
+                self._grid_unit = step / self._grid_phases
             self._band_cov = _SumCovariance(band)
             band_frac = f_max * step                      # passband edge in cycles/step (<1/2)
             self._beta_coef = math.pi * (1.0 - 2.0 * band_frac)
@@ -371,8 +381,11 @@ class JitterSampler:
         chunk = max(1, (1 << 23) // m)                    # ≈ 128 MB of complex work space
         for s in range(0, pairs, chunk):
             e = min(pairs, s + chunk)
-            z = rng.standard_normal((e - s, m, 2))
-            y = sfft.fft(amp * (z[..., 0] + 1j * z[..., 1]), axis=-1)[:, :n_c]
+            # the (re, im) pairs of one draw viewed as complex: same stream as before, no
+            # complex temporaries; in-place scaling and FFT (one thread: workers fill the cores)
+            z = rng.standard_normal((e - s, 2 * m)).view(np.complex128)
+            z *= amp
+            y = sfft.fft(z, axis=-1, overwrite_x=True, workers=1)[:, :n_c]
             out[2 * s:2 * e:2] = y.real
             out[2 * s + 1:2 * e:2] = y.imag
         return out[:n_rows]
@@ -387,18 +400,105 @@ class JitterSampler:
         u = s - j0
         j0 = j0.astype(np.int64)
         lo = j0[:, :1] - k_half + 1                      # first lattice index per row
-        n_c = int(np.max(j0[:, -1:] - lo)) + k_half + 1
+        # + 1: room for the polyphase path's window of 2K + 1 values (round-off of floor)
+        n_c = int(np.max(j0[:, -1:] - lo)) + k_half + 2
         n_c = _bucket(n_c)                               # few distinct sizes: cached embeddings
         t0 = _time.perf_counter()
         coarse = self._coarse(t.shape[0], n_c, rng)
         t1 = _time.perf_counter()
-        base = j0 - lo                                   # index of tap k = 0
+        grid = self._grid_rows(t, s)
+        if grid is None:
+            out = self._interp_direct(coarse, j0 - lo, u)
+        else:
+            out = np.empty_like(t)
+            on, n_ph = grid
+            if not on.all():
+                off = ~on
+                out[off] = self._interp_direct(coarse[off], (j0 - lo)[off], u[off])
+            if on.any():
+                rows = np.flatnonzero(on) if not on.all() else slice(None)
+                out[rows] = self._interp_polyphase(coarse[rows], (j0 - lo)[rows, 0],
+                                                   u[rows, 0], t[rows], n_ph)
+        if timing is not None:
+            timing["fft"] = timing.get("fft", 0.0) + t1 - t0
+            timing["interpolation"] = timing.get("interpolation", 0.0) + _time.perf_counter() - t1
+        return out
+
+    def _grid_rows(self, t: np.ndarray, s: np.ndarray):
+        """Rows whose times lie on ``t_row0 + i g`` with ``g = Δ / n_ph`` (``n_ph`` integer).
+
+        With a ``dt_hint`` the lattice step is commensurate with it, so the Monte Carlo's
+        sample times (multiples of the hint from a per-row start) take only ``n_ph`` distinct
+        fractional lattice offsets per row; the kernel is then evaluated ``n_ph`` times per
+        row instead of ``2K`` times per sample.  Returns ``(on, n_ph)`` or ``None``.
+        """
+        if self._grid_unit is None or t.shape[1] < 2:
+            return None
+        g, n_ph = self._grid_unit, self._grid_phases
+        i = np.rint((t - t[:, :1]) / g)
+        # offsets within 1e-10 lattice steps of the grid (float round-off of the times):
+        # the kernel is evaluated at the row's grid phase, an error far below ``tol``
+        on = np.all(np.abs((s - s[:, :1]) - i * (g / self.step)) <= 1e-10, axis=1)
+        return (on, n_ph) if on.any() else None
+
+    def _interp_polyphase(self, coarse: np.ndarray, base0: np.ndarray, u0: np.ndarray,
+                          t: np.ndarray, n_ph: int) -> np.ndarray:
+        """Kernel interpolation for grid rows: one weight table of ``n_ph`` phases per row.
+
+        Sample ``i`` of a row is at lattice position ``s_0 + i/n_ph``: phase ``p = i mod n_ph``
+        (offset ``frac(u_0 + p/n_ph)``) and lattice step ``m = i // n_ph`` from the first
+        sample.  Samples with the same ``m`` share one window of ``2K + 1`` lattice values
+        (one more than the taps, for the phases that wrap past the next lattice point), so
+        the work is a batched (windows × 2K+1) @ (2K+1 × n_ph) product per row: ~2K
+        multiply-adds per sample and only one gathered window per lattice step, with no
+        (batch, n, 2K) temporaries.
+        """
+        k_half = self.half_width
+        rows, n = t.shape
+        g = self._grid_unit
+        i = np.rint((t - t[:, :1]) / g).astype(np.int64)
+        p = i % n_ph
+        m = i // n_ph
+        # phase offsets and whether they wrap past the next lattice point (integers: exact)
+        up = u0[:, None] + np.arange(n_ph) / n_ph           # (rows, n_ph) in [0, 2)
+        shift = (up >= 1.0).astype(np.int64)
+        up = up - shift
+        taps = np.arange(-k_half + 1, k_half + 1)
+        w = _kernel(up[:, :, None] - taps, k_half, self._beta)   # (rows, n_ph, 2K)
+        w_ext = np.zeros((rows, 2 * k_half + 1, n_ph))
+        r_idx = np.arange(rows)[:, None, None]
+        cols = taps[None, None, :] + k_half - 1 + shift[:, :, None]       # 0 .. 2K
+        w_ext[r_idx, cols, np.arange(n_ph)[None, :, None]] = w
+        # distinct lattice steps per row -> window slots
+        new = np.ones((rows, n), bool)
+        new[:, 1:] = m[:, 1:] != m[:, :-1]
+        slot = np.cumsum(new, axis=1) - 1
+        n_slots = int(slot[:, -1].max()) + 1
+        mvals = np.zeros((rows, n_slots), np.int64)
+        mvals[:] = m[:, -1:]                                # padding: repeat the last step
+        rr, cc = np.nonzero(new)
+        mvals[rr, slot[rr, cc]] = m[rr, cc]
+        start = base0[:, None] + mvals - k_half + 1         # window start in the row's lattice
+        win = np.lib.stride_tricks.sliding_window_view(coarse, 2 * k_half + 1, axis=1)
+        out = np.empty((rows, n))
+        chunk = max(1, (1 << 20) // max(1, n_slots * (2 * k_half + 1)))   # ≈ 8 MB gathers
+        for r0 in range(0, rows, chunk):
+            r1 = min(rows, r0 + chunk)
+            vals = win[np.arange(r0, r1)[:, None], start[r0:r1]]          # (c, slots, 2K+1)
+            y = np.matmul(vals, w_ext[r0:r1])                              # (c, slots, n_ph)
+            flat = (slot[r0:r1] * n_ph + p[r0:r1]) + (np.arange(r1 - r0) * (n_slots * n_ph))[:, None]
+            out[r0:r1] = y.reshape(-1)[flat]
+        return out
+
+    def _interp_direct(self, coarse: np.ndarray, base: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Kernel interpolation evaluating the 2K weights of every sample (any times)."""
+        k_half = self.half_width
         taps = np.arange(-k_half + 1, k_half + 1)
         sign = 1.0 - 2.0 * (taps & 1)
-        out = np.empty_like(t)
-        rows = max(1, (1 << 21) // max(1, t.shape[1] * taps.size))   # ≈ 16 MB per temporary
-        for r0 in range(0, t.shape[0], rows):
-            r1 = min(t.shape[0], r0 + rows)
+        out = np.empty(u.shape)
+        rows = max(1, (1 << 21) // max(1, u.shape[1] * taps.size))   # ≈ 16 MB per temporary
+        for r0 in range(0, u.shape[0], rows):
+            r1 = min(u.shape[0], r0 + rows)
             uu = u[r0:r1, :, None]
             d = uu - taps                                # (rows, n, 2K): distance in steps
             win = np.exp(self._beta * (np.sqrt(np.maximum(1.0 - (d / k_half) ** 2, 0.0)) - 1.0))
@@ -410,9 +510,6 @@ class JitterSampler:
             idx = base[r0:r1, :, None] + taps
             vals = np.take_along_axis(coarse[r0:r1], idx.reshape(r1 - r0, -1), axis=1)
             out[r0:r1] = np.einsum("rnk,rnk->rn", w, vals.reshape(w.shape))
-        if timing is not None:
-            timing["fft"] = timing.get("fft", 0.0) + t1 - t0
-            timing["interpolation"] = timing.get("interpolation", 0.0) + _time.perf_counter() - t1
         return out
 
     # -- OU part -------------------------------------------------------------------------------

@@ -296,3 +296,21 @@ def test_reproducible_and_no_global_rng():
         assert np.array_equal(a, b)
         assert not np.array_equal(a, f(np.random.default_rng(43)))
     assert np.array_equal(np.random.get_state()[1], state)
+
+
+def test_polyphase_interpolation_matches_direct_kernel():
+    """The grid (polyphase) path evaluates the kernel once per phase and row; on the same
+    lattice draw it must give the per-sample kernel's values to round-off, for hints below
+    and above the lattice step and for rows off the grid (direct path)."""
+    sp = BLWGN(124.0, 0.25)
+    for hint in (1 / 6, 0.1, 3.0):
+        js = noise.JitterSampler(sp, dt_hint=hint)
+        base = np.concatenate([b * 97 * hint + np.arange(40) * hint for b in range(4)])
+        t = base + np.random.default_rng(0).uniform(0, 1000, (20, 1))
+        t[3] = np.sort(t[3] + np.random.default_rng(1).uniform(0, 0.01, t.shape[1]))  # off grid
+        a = js.sample(t, np.random.default_rng(1))
+        unit, js._grid_unit = js._grid_unit, None
+        b = js.sample(t, np.random.default_rng(1))
+        js._grid_unit = unit
+        assert np.max(np.abs(a - b)) <= 1e-11 * math.sqrt(js.variance)
+        assert np.any(a != b)                    # the grid path did run
