@@ -61,7 +61,8 @@ are sampled independently and summed, which is exact for a sum of independent pr
   recorded in :attr:`JitterSampler.embedding_error` (a bound on the absolute covariance error
   of the coarse samples, in units of σ²; after interpolation it is amplified at most by the
   square of the kernel's Lebesgue constant, ``lebesgue_constant`` ≈ 1.6).  For spectra that end continuously at ``f_max`` it is
-  ~1e-16; for BLWGN it decreases only like ~1/M (~1e-5 at the default cap ``M <= 16 n_c``, see the tests
+  ~1e-16; for BLWGN it decreases only like ~1/M (~1e-5 at the default cap ``M <= 8 n_c``: 9.3e-6 for ``n_c = 2304`` at
+  BLWGN 0.25 Hz, 5.0e-6 at ``16 n_c`` for twice the lattice work; see the tests
   and ``benchmarks/bench_noise.py``).
 
   Cost per row: O(M log M) for the FFT, ``M`` growing linearly with the row's span (gaps
@@ -229,6 +230,13 @@ def _bucket(n: int) -> int:
     return -(-n // (1 << p)) << p
 
 
+def _bucket_array(n: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`_bucket`."""
+    n = np.maximum(np.asarray(n, np.int64), 16)
+    p = np.maximum(0, np.floor(np.log2(n)).astype(np.int64) + 1 - 4)
+    return -(-n // (1 << p)) << p
+
+
 class _SumCovariance:
     """Autocovariance of a list of band-limited components (callable on τ [s])."""
 
@@ -262,7 +270,7 @@ class JitterSampler:
         Target share of clipped (negative) circulant eigenvalues; default 1e-6.
     max_embedding_factor : int, optional
         Largest circulant size tried before clipping, as a multiple of the lattice span
-        ``n_c``: ``M <= max_embedding_factor · n_c``; default 16 (``M`` starts at ``max(4 n_c, 1024)``, and
+        ``n_c``: ``M <= max_embedding_factor · n_c``; default 8 (``M`` starts at ``max(4 n_c, 1024)``, and
         may always grow to 4096).
 
     Attributes
@@ -285,7 +293,7 @@ class JitterSampler:
 
     def __init__(self, spectrum: Spectrum, dt_hint: float | None = None, tol: float = 1e-9, *,
                  oversampling: float = 4.0, embedding_tol: float = 1e-6,
-                 max_embedding_factor: int = 16) -> None:
+                 max_embedding_factor: int = 8) -> None:
         comps = spectrum_components(spectrum)
         self.spectrum = spectrum
         self.tol = _positive("tol", tol, "")
@@ -400,28 +408,34 @@ class JitterSampler:
         u = s - j0
         j0 = j0.astype(np.int64)
         lo = j0[:, :1] - k_half + 1                      # first lattice index per row
+        base = j0 - lo
         # + 1: room for the polyphase path's window of 2K + 1 values (round-off of floor)
-        n_c = int(np.max(j0[:, -1:] - lo)) + k_half + 2
-        n_c = _bucket(n_c)                               # few distinct sizes: cached embeddings
-        t0 = _time.perf_counter()
-        coarse = self._coarse(t.shape[0], n_c, rng)
-        t1 = _time.perf_counter()
+        need = base[:, -1] + k_half + 2
+        # each row gets a lattice of its own span (bucketed: few distinct cached embeddings);
+        # padding every row to the longest span of the call doubled the lattice work of the
+        # Monte Carlo, whose spans range from ~10 to ~40 track periods
+        sizes = np.array([_bucket(x) for x in need]) if need.size < 64 else _bucket_array(need)
         grid = self._grid_rows(t, s)
-        if grid is None:
-            out = self._interp_direct(coarse, j0 - lo, u)
-        else:
-            out = np.empty_like(t)
-            on, n_ph = grid
+        out = np.empty_like(t)
+        fft_s = 0.0
+        t_start = _time.perf_counter()
+        for n_c in np.unique(sizes):
+            rows = np.flatnonzero(sizes == n_c)
+            t0 = _time.perf_counter()
+            coarse = self._coarse(rows.size, int(n_c), rng)
+            fft_s += _time.perf_counter() - t0
+            on = np.zeros(rows.size, bool) if grid is None else grid[0][rows]
             if not on.all():
-                off = ~on
-                out[off] = self._interp_direct(coarse[off], (j0 - lo)[off], u[off])
+                off = rows[~on]
+                out[off] = self._interp_direct(coarse[~on], base[off], u[off])
             if on.any():
-                rows = np.flatnonzero(on) if not on.all() else slice(None)
-                out[rows] = self._interp_polyphase(coarse[rows], (j0 - lo)[rows, 0],
-                                                   u[rows, 0], t[rows], n_ph)
+                g_rows = rows[on]
+                out[g_rows] = self._interp_polyphase(coarse[on], base[g_rows, 0],
+                                                     u[g_rows, 0], t[g_rows], grid[1])
         if timing is not None:
-            timing["fft"] = timing.get("fft", 0.0) + t1 - t0
-            timing["interpolation"] = timing.get("interpolation", 0.0) + _time.perf_counter() - t1
+            timing["fft"] = timing.get("fft", 0.0) + fft_s
+            timing["interpolation"] = (timing.get("interpolation", 0.0)
+                                       + _time.perf_counter() - t_start - fft_s)
         return out
 
     def _grid_rows(self, t: np.ndarray, s: np.ndarray):
@@ -583,8 +597,7 @@ class JitterSampler:
         s = t / self.step
         j0 = np.floor(s).astype(np.int64)
         lo = j0[0] - k_half + 1
-        n_c = int(j0[-1] - lo) + k_half + 1
-        n_c = _bucket(n_c)
+        n_c = _bucket(int(j0[-1] - lo) + k_half + 2)      # the lattice sample() uses
         amp, neg = self._embedding(n_c)
         self.embedding_error = max(self.embedding_error, neg)
         lag_cov = sfft.ifft(amp ** 2 * amp.size).real[:n_c]      # realised c_k after clipping
