@@ -530,13 +530,18 @@ class JitterSampler:
     @staticmethod
     def _ou_path(t: np.ndarray, sigma: float, rate: float, rng: np.random.Generator) -> np.ndarray:
         z = rng.standard_normal(t.shape)
-        rho = np.exp(-rate * np.diff(t, axis=1))
-        innov = sigma * np.sqrt(-np.expm1(-2.0 * rate * np.diff(t, axis=1)))
-        out = np.empty_like(t)
-        out[:, 0] = sigma * z[:, 0]
+        # the recursion runs along the times: work on (n, batch) arrays so every step reads
+        # and writes contiguous rows (column steps on (batch, n) arrays were cache-bound)
+        step = np.diff(t, axis=1).T                       # (n − 1, batch), contiguous
+        rho = np.exp(-rate * step)
+        kick = sigma * np.sqrt(-np.expm1(-2.0 * rate * step))
+        kick *= z[:, 1:].T
+        out = np.empty((t.shape[1], t.shape[0]))
+        out[0] = sigma * z[:, 0]
         for i in range(1, t.shape[1]):
-            out[:, i] = rho[:, i - 1] * out[:, i - 1] + innov[:, i - 1] * z[:, i]
-        return out
+            np.multiply(rho[i - 1], out[i - 1], out=out[i])
+            out[i] += kick[i - 1]
+        return out.T
 
     # -- public --------------------------------------------------------------------------------
     def sample(self, times: Any, rng: np.random.Generator, *,
