@@ -43,3 +43,52 @@ def test_bad_input_one_line_exit_2(args):
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr
+
+
+COND = ["--preset", "M1", "--model", "lim", "--dt", "135", "--level", "rms", "--rms", "50",
+        "--estimator", "conditional", "--trials", "1000", "--seed", "4", "--json"]
+
+
+def test_plain_estimator_is_labelled():
+    p = mc("--psd", "none", "--dt", "400", "--trials", "1000", "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["estimator"] == "plain"
+
+
+def test_conditional_estimator_json_and_reproducible():
+    p = mc(*COND)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert d["estimator"] == "conditional" and d["model"] == "lim" and d["trials"] == 1000
+    for key in ("p_fail", "ci95", "std_error", "variance_reduction", "rel_half_width", "seed"):
+        assert key in d
+    lo, hi = d["ci95"]
+    assert 0 < lo <= d["p_fail"] <= hi
+    assert d["variance_reduction"] > 1
+    q = mc(*COND, "--executor", "serial")
+    assert json.loads(q.stdout)["p_fail"] == d["p_fail"]
+    t = mc(*COND[:-1])
+    assert t.returncode == 0 and "variance reduction" in t.stdout
+
+
+def test_conditional_on_dask_local_cluster_matches_serial():
+    pytest.importorskip("distributed")
+    p = mc(*COND, "--dask", "local", "--workers", "1")
+    assert p.returncode == 0, p.stderr
+    q = mc(*COND, "--executor", "serial")
+    assert json.loads(p.stdout)["p_fail"] == json.loads(q.stdout)["p_fail"]
+
+
+@pytest.mark.parametrize("args", [
+    ["--estimator", "conditional", "--model", "nlpm"],
+    ["--estimator", "conditional", "--model", "lim", "--dof", "2"],
+    ["--estimator", "conditional", "--model", "lim", "--drift-per-rev", "5"],
+    ["--estimator", "conditional", "--model", "lim", "--times"],
+    ["--estimator", "bogus"],
+    ["--dask", "not-an-address", "--trials", "1000"],
+])
+def test_conditional_and_dask_bad_input_one_line_exit_2(args):
+    p = mc(*args)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr
