@@ -56,7 +56,7 @@ __all__ = ["DRAWS_PER_ANGLE", "RareBlock", "RareResult", "conditional_lim", "che
            "simulate_block", "passage_layout"]
 
 #: Jitter vectors drawn per target angle φ (one covariance + Cholesky per angle).
-DRAWS_PER_ANGLE = 8
+DRAWS_PER_ANGLE = 32
 _Z95 = 1.959963984540054
 
 

@@ -123,13 +123,14 @@ def test_reproducible_across_executors_and_block_splits():
     c = rare.conditional_lim(sc, 2500, 9, executor="process", workers=2)
     assert a.p_fail == b.p_fail == c.p_fail
     assert a.ci95 == b.ci95 == c.ci95
-    assert a.trials == 2500 and a.groups == 2 * 125 + 63  # last block: 500 trials, 63 angles
+    # 32 draws per angle; the last block (500 trials) has 16 angles
+    assert a.trials == 2500 and a.groups == 2 * 32 + 16
     # a block is a pure function of (scenario, b, n, seed): the same in a longer run
     blk = rare.simulate_block(sc.to_spec(), 1, 1000, 9)
     longer = rare.conditional_lim(sc, 4000, 9, executor="serial")
-    np.testing.assert_array_equal(np.concatenate(longer._sums)[125:250], blk.group_sums)
-    np.testing.assert_array_equal(np.concatenate(a._sums)[:250],
-                                  np.concatenate(longer._sums)[:250])
+    np.testing.assert_array_equal(np.concatenate(longer._sums)[32:64], blk.group_sums)
+    np.testing.assert_array_equal(np.concatenate(a._sums)[:64],
+                                  np.concatenate(longer._sums)[:64])
     d = rare.conditional_lim(sc, 2500, 10, executor="serial")
     assert d.p_fail != a.p_fail
 
