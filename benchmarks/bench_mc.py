@@ -6,6 +6,9 @@ whole-scan reference simulator, in the same run.
 BM1: preset M1, NLPM, 2 dof, BLWGN two-sided 124 µrad/√Hz up to 0.25 Hz.
 BM2: preset M2, HSM, 2 dof, Lorentzian two-sided 160 µrad²/Hz (√160 µrad/√Hz), f_r = 1 Hz.
 The engine's process pool is started (and warmed) before timing; start-up is printed apart.
+Besides wall-clock rates, the single-core CPU rate (trials per CPU second of this process) is
+printed: on a shared machine it is the figure that other load disturbs least.  Target of the
+issue "Monte Carlo at speed and scale": >= 20,000 trials/s on two cores for BM1 and BM2.
 """
 
 from __future__ import annotations
@@ -41,9 +44,10 @@ def main():
         sc = preset(kw.pop("name"), **kw)
         plan = mc._plan(sc)
         mc.simulate_block(sc, 10**6, 50, 0)  # warm the plan and sampler caches
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r1 = mc.run(sc, args.trials, 1, executor="serial")
         serial = r1.trials / (time.perf_counter() - t)
+        serial_cpu = r1.trials / (time.process_time() - c)
         t = time.perf_counter()
         pool = mc.ProcessExecutor(cores)
         spec = sc.to_spec()  # start the workers and warm their plan / sampler caches
@@ -61,10 +65,13 @@ def main():
         print(f"{key}: K={plan.n_tracks} tracks, HSM dt={plan.dt:.3g} s, "
               f"{plan.steps_per_window} steps/window; scan {plan.t_end:.4g} s, "
               f"reference dt={sim.dt:.3g} s")
-        print(f"  engine 1 core : {serial:10.1f} trials/s   (P_fail {r1.p_fail:.4g}, {r1.trials} trials)")
+        print(f"  engine 1 core : {serial:10.1f} trials/s   (P_fail {r1.p_fail:.4g}, {r1.trials} trials; "
+              f"{serial_cpu:.1f} trials per CPU s)")
         print(f"  engine {cores} cores: {par:10.1f} trials/s   (pool start-up {startup:.2f} s)")
         print(f"  reference     : {ref:10.3f} trials/s   ({rr.trials} trials)")
-        print(f"  speed ratio engine({cores} cores)/reference: {par / ref:.3g}")
+        print(f"  speed ratio engine(1 core)/reference: {serial / ref:.3g}, "
+              f"engine({cores} cores)/reference: {par / ref:.3g}")
+        print(f"  target 20,000 trials/s on 2 cores: {par / 20000:.1%} reached")
 
 
 if __name__ == "__main__":
