@@ -34,6 +34,8 @@ FIG_SIZE = 220
 
 def _color(name: str) -> str:
     n = name.lower()
+    if n.startswith("exact lim"):
+        return BLUE if "1 s" in n else (RED if "2 s" in n else PURPLE)
     if "2 dof" in n or "2-dof" in n:
         return BLUE if "1 s" in n or "hsm" in n else RED
     if n.startswith(("hsm", "mc hsm 1")) or "analytic" in n or "uncorrelated" in n:
@@ -55,7 +57,8 @@ def _color(name: str) -> str:
 
 def _dashed(name: str) -> bool:
     n = name.lower()
-    return any(s in n for s in ("drift", "approximation", "window product", "uncorrelated"))
+    return any(s in n for s in ("drift", "approximation", "window product", "uncorrelated",
+                                 "exact lim"))
 
 
 def _recolor(overlay):
@@ -106,13 +109,51 @@ def _mc(t: Table, name: str, panel=None, view="fcut"):
                                              backend="matplotlib")])
 
 
-def _compose(base, layers, title, logx=False, logy=True, legend="bottom_left", ylim=None):
+#: Multi-panel figures: per-panel size and aspect (width/height) so that a row of panels is not
+#: squashed flat, and the legend outside the axes (it covered the Monte Carlo points).
+PANEL_SIZE, PANEL_ASPECT = 170, 1.15
+LEGEND_FONT = {"legend": 5.5, "title": 8, "labels": 7, "ticks": 6}
+
+
+def _box_aspect(plot, element):
+    """Hook: a fixed axes box (height/width = 1/PANEL_ASPECT).  HoloViews' numeric ``aspect``
+    becomes a *data* aspect computed from the linear span of log axes (≈ 9.5 for the P_fail
+    panels), which squashed the multi-panel plots flat."""
+    ax = plot.handles["axis"]
+    ax.set_aspect("auto")
+    ax.set_box_aspect(1.0 / PANEL_ASPECT)
+
+
+def _hide_operating_point(plot, element):
+    """Hook: no legend entry for the (empty) operating point of app.plots.sweep_overlay."""
+    leg = plot.handles["axis"].get_legend()
+    if leg is None:
+        return
+    handles, labels = plot.handles["axis"].get_legend_handles_labels()
+    keep = [(h, lab) for h, lab in zip(handles, labels) if lab and lab != "operating point"]
+    if keep and len(keep) < len(labels):
+        plot.handles["axis"].legend(*zip(*keep), loc="upper center", bbox_to_anchor=(0.5, -0.18),
+                                    ncol=2, fontsize=LEGEND_FONT["legend"], frameon=False)
+
+
+def _compose(base, layers, title, logx=False, logy=True, legend="bottom_left", ylim=None,
+             panel=False):
     ov = base
     for layer in layers:
         if layer is not None:
             ov = ov * layer
     opts = dict(title=title, logx=logx, logy=logy, show_grid=True, legend_position=legend,
                 fig_size=FIG_SIZE, aspect=1.3, fontsize={"legend": 6, "title": 9, "labels": 8, "ticks": 7})
+    if panel:  # one panel of a multi-panel figure: legend below the axes, small font
+        opts.update(fig_size=PANEL_SIZE, legend_position="bottom", legend_cols=2,
+                    fontsize=LEGEND_FONT, hooks=[_box_aspect, _hide_operating_point])
+        opts.pop("aspect")
+        if ylim is None:  # from the points, not from the analytic curve's 1e-10 floor
+            ys = [v for layer in layers if layer is not None
+                  for el in layer.traverse(lambda e: e, [hv.Scatter])
+                  for v in np.asarray(el.dimension_values(1), float) if v > 0]
+            if ys and logy:
+                opts["ylim"] = (max(min(ys) / 30.0, 1e-9), 1.0)
     if ylim:
         opts["ylim"] = ylim
     return ov.opts(**opts, backend="matplotlib")
@@ -283,11 +324,30 @@ def fig7(t: Table):
         base = _sweep(t, "rms", ["analytic (Eq. 6)"], panel, x_label="jitter RMS σ [µrad]")
         layers = [_mc(t, n, panel, "rms") for n in ("LIM BLWGN", "NLPM BLWGN", "NLPM 1/f²")
                   if t.has(n, panel)]
-        out.append(_compose(base, layers, panel, legend="bottom_right"))
-    return hv.Layout(out).cols(3)
+        if t.has("exact LIM (correlated windows)", panel):
+            layers.append(_exact_points(t, "exact LIM (correlated windows)", panel))
+        out.append(_compose(base, layers, panel, panel=True))
+    return hv.Layout(out).cols(3).opts(fig_inches=(12, 4.6), sublabel_format="",
+                                       backend="matplotlib")
 
 
-def _fcut_panel(t, panel, title, mc_names, curve_names, logy=True, marks="mark", t_ints=(1, 2)):
+def _exact_points(t, name, panel=None):
+    """The exact correlated-window LIM: open markers (a dashed line where several points)."""
+    d = t.get(name, panel)
+    ok = np.isfinite(d["y"]) & (d["y"] > 0)
+    if not ok.any():
+        return None
+    c = _color(name)
+    pts = hv.Scatter((d["x"][ok], d["y"][ok]), "x", "p_fail", label=name).opts(
+        color="none", edgecolor=c, marker="s", s=40, linewidth=1.4, backend="matplotlib")
+    if ok.sum() < 2:
+        return pts
+    return hv.Curve((d["x"][ok], d["y"][ok]), "x", "p_fail").opts(
+        color=c, linestyle="--", linewidth=1.2, backend="matplotlib") * pts
+
+
+def _fcut_panel(t, panel, title, mc_names, curve_names, logy=True, marks="mark", t_ints=(1, 2),
+                multi=False, exact=()):
     vl = {"f_crit": _mark_x(t, "f_crit", marks)} if t.has("f_crit", marks) else {}
     for ti in t_ints:
         if t.has(f"f_ny ({ti} s)", marks):
@@ -298,7 +358,8 @@ def _fcut_panel(t, panel, title, mc_names, curve_names, logy=True, marks="mark",
     names = [n for n in curve_names if t.has(n, panel)]
     base = _sweep(t, "fcut", names, panel, x_label="f_cut [Hz]", vlines=vl)
     layers = [_mc(t, n, panel) for n in mc_names if t.has(n, panel)]
-    ov = _compose(base, layers, title, logx=logy, logy=logy, legend="bottom_left")
+    layers += [_exact_points(t, n, panel) for n in exact if t.has(n, panel)]
+    ov = _compose(base, layers, title, logx=logy, logy=logy, legend="bottom_left", panel=multi)
     if not logy:
         ov = ov.opts(logy=False, ylim=(0, None), backend="matplotlib")
     return ov
@@ -308,7 +369,8 @@ def fig8(t: Table):
     mc = ["LIM 1 s", "LIM 2 s", "NLPM-1dof 1 s", "NLPM-1dof 2 s", "HSM-1dof"]
     curves = ["analytic (σ up to f_crit)", "window product, 4 windows (1 s)",
               "window product, 2 windows (2 s)"]
-    return _fcut_panel(t, None, "M1, LSD 124 µrad/√Hz, fixed R_d", mc, curves)
+    exact = [n for n in t.series_names() if n.startswith("exact LIM")]
+    return _fcut_panel(t, None, "M1, LSD 124 µrad/√Hz, fixed R_d", mc, curves, exact=exact)
 
 
 def fig9(t: Table):
@@ -325,8 +387,10 @@ def fig10(t: Table):
         mc = [n for n in t.series_names(panel) if t.get(n, panel)["trials"].max() > 0]
         curves = [n for n in t.series_names(panel) if n.startswith(("analytic", "window"))]
         out.append(_fcut_panel(t, panel, f"({panel}) LSD {lsd} µrad/√Hz", mc, curves,
-                               marks=f"mark-{panel}").opts(logx=False, backend="matplotlib"))
-    return hv.Layout(out).cols(2)
+                               marks=f"mark-{panel}", multi=True)
+                   .opts(logx=False, backend="matplotlib"))
+    return hv.Layout(out).cols(2).opts(fig_inches=(10, 5.2), sublabel_format="",
+                                       backend="matplotlib")
 
 
 def fig11(t: Table):

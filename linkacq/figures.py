@@ -70,6 +70,12 @@ QUICK_TRIALS = 1_500
 #: --quick trials of the costly high-jitter points of Fig. 10.
 QUICK_TRIALS_FIG10 = 500
 
+#: Legend name of the exact LIM with correlated windows (:mod:`linkacq.correlated`).
+EXACT_LIM = "exact LIM (correlated windows)"
+#: Paper-vs-linkacq explanation of LIM below Eq. 6 (CONVENTIONS.md has no erratum for it: it is
+#: physics the seed's Eq. 6 leaves out, not a misprint).
+DECORRELATION = "window decorrelation within the passage, Sec. 4.2"
+
 RD = 135.0  # M1 R_d [µrad]
 GAMMA = 67.5  # M1 γ [µrad/s]
 LSD_53 = 124.0  # Sec. 5.3 two-sided LSD [µrad/√Hz]
@@ -192,9 +198,12 @@ class Config:
         Trials per Monte Carlo point; default :data:`DEFAULT_TRIALS` (quick:
         :data:`QUICK_TRIALS`).
     executor : str or object
-        Passed to :func:`linkacq.montecarlo.run` ("process", "serial" or an executor object).
+        An executor object for :func:`linkacq.montecarlo.run`, or a spec of
+        :func:`linkacq.distributed.make_executor`: "process" (default), "serial", "local" (a
+        Dask LocalCluster) or "tcp://host:port" (a Dask scheduler); a spec's executor is made
+        once per run and closed at its end.
     workers : int or None
-        Worker processes for the "process" executor.
+        Worker processes for the "process" and "local" executors.
     progress : callable or None
         ``progress(message)`` after each Monte Carlo point.
     """
@@ -226,18 +235,22 @@ class MCRunner:
         self.errors: list[str] = []
         self.elapsed_s = 0.0
         self.total_trials = 0
+        self.exact_s = 0.0  # seconds spent in the exact correlated-window LIM
         self._executor = None
 
     def _exec(self):
-        from . import montecarlo
-
+        """The executor object: ``cfg.executor`` itself, or one made (once) from its spec string
+        by :func:`linkacq.distributed.make_executor` and closed by :meth:`close`."""
         ex = self.cfg.executor
-        if ex == "process":
-            if self._executor is None:
-                workers = self.cfg.workers or os.cpu_count() or 1
-                self._executor = montecarlo.ProcessExecutor(workers) if workers > 1 else "serial"
-            return self._executor
-        return ex
+        if not isinstance(ex, str):
+            return ex
+        if self._executor is None:
+            from .distributed import make_executor
+
+            workers = self.cfg.workers or os.cpu_count() or 1
+            spec = "serial" if ex == "process" and workers <= 1 else ex
+            self._executor = make_executor(spec, workers)
+        return self._executor
 
     def close(self):
         if self._executor is not None and hasattr(self._executor, "close"):
@@ -339,6 +352,37 @@ def _window_mean_sigma(spectrum, t_int, n=4000):
     return math.sqrt(float(np.trapezoid(spectrum.psd(f) * np.sinc(f * t_int) ** 2, f)))
 
 
+#: Windows per passage above which the exact LIM (:func:`linkacq.correlated.lim_p_fail`, 2^(2J)
+#: Genz rectangle terms per offset node) is computed with a coarser quadrature: 6 nodes per
+#: sub-interval and abseps 1e-5 change P_fail by < 1e-6 relative to 16 nodes / 1e-9 (M1,
+#: 4 windows) at a third of the cost (≈ 10–20 s per point on 2 loaded cores).
+_EXACT_FAST_WINDOWS = 2
+
+
+def _exact_lim(sc: Scenario, mc: "MCRunner") -> float:
+    """Exact LIM P_fail of a scenario with correlated windows and uncorrelated tracks (nan on error)."""
+    from . import correlated
+
+    t0 = time.perf_counter()
+    kw = {}
+    n_w = analytic.n_windows_in_passage(sc.detection_radius, sc.scan_speed, sc.integration_time)
+    if n_w > _EXACT_FAST_WINDOWS:
+        kw = dict(nodes=6, abseps=1e-5)
+    try:
+        p = float(correlated.lim_p_fail(sc.spectrum(), sc.detection_radius, sc.track_pitch,
+                                        sc.waist, sc.scan_speed, sc.integration_time,
+                                        **kw))
+    except Exception as exc:  # reported like a broken MC point, never hidden
+        mc.errors.append(f"exact LIM {json.dumps(sc.to_spec(), sort_keys=True)}: "
+                         f"{type(exc).__name__}: {exc}")
+        p = math.nan
+    mc.exact_s += time.perf_counter() - t0
+    if mc.cfg.progress:
+        mc.cfg.progress(f"exact LIM T={sc.integration_time:g} ({n_w} windows) -> P={p:.4g} "
+                        f"({time.perf_counter() - t0:.1f} s)")
+    return p
+
+
 def _empirical_acf(x, max_lag):
     """Mean normalised autocorrelation of rows of x (biased estimator, FFT)."""
     n = x.shape[-1]
@@ -362,6 +406,17 @@ class Claim:
     verdict: str  # "agrees", "differs" or "inconclusive"
     numbers: dict = field(default_factory=dict)
     detail: str = ""
+    #: Why a "differs" verdict differs (computed, like the verdict, from the table); empty if
+    #: the difference is not explained by the data.
+    explanation: str = ""
+
+    @property
+    def label(self) -> str:
+        """The verdict as printed: "differs: explained (…)" where an explanation holds."""
+        if self.verdict == "differs":
+            return (f"differs: explained ({self.explanation})" if self.explanation
+                    else "differs: unexplained")
+        return self.verdict
 
     def numbers_text(self) -> str:
         return ", ".join(f"{k} = {_fmt(v)}" for k, v in self.numbers.items())
@@ -733,6 +788,10 @@ def _fig7(cfg: Config, mc: MCRunner) -> Table:
         base = preset("sec5.2-blwgn", track_pitch=pitch)
         for s in sig:
             t.add_mc("LIM BLWGN", s, mc.run(base.replace(rms=s, model="lim")), panel=panel)
+            # exact LIM (4 windows of 1 s: 15 s a point at σ = 45 µrad, ~100 s at 80 µrad on 2
+            # loaded cores — more tracks in the product): --quick only at σ = 45, D_t = 1.5 R_d
+            if not cfg.quick or (ratio == 1.5 and s == 45.0):
+                t.add(EXACT_LIM, s, _exact_lim(base.replace(rms=s, model="lim"), mc), panel=panel)
             t.add_mc("NLPM BLWGN", s, mc.run(base.replace(rms=s, model="nlpm")), panel=panel)
             if ratio == 1.5:
                 sc = preset("sec5.2-lorentz", rms=s)
@@ -776,6 +835,18 @@ def _fig8(cfg: Config, mc: MCRunner) -> Table:
     hs = [x for x in fs if x <= 0.25] if cfg.quick else fs
     for fc in hs:
         t.add_mc("HSM-1dof", fc, mc.run(base.replace(f_cut=fc, model="hsm")))
+    # exact LIM with correlated windows (Sec. 4.2), up to f_ny: 2 windows (2 s) are cheap, so a
+    # fine grid; 4 windows (1 s) take 15–60 s a point: the MC points only (--quick: 50 mHz only)
+    for ti in (1.0, 2.0):
+        f_ny = float(analytic.nyquist_frequency(ti))
+        xs = [x for x in fs if x <= f_ny * (1 + 1e-9)]
+        if ti == 2.0:
+            xs = sorted(set(xs) | set(np.round(np.geomspace(0.01, f_ny, 9), 6)))
+        elif cfg.quick:
+            xs = [x for x in xs if x <= 0.05 + 1e-9][:1]
+        for fc in xs:
+            sc = base.replace(f_cut=float(fc), integration_time=ti, model="lim")
+            t.add(f"{EXACT_LIM}, {ti:g} s", fc, _exact_lim(sc, mc))
     _marks(t, [1.0, 2.0])
     return t
 
@@ -1031,17 +1102,28 @@ def _claims7(t: Table) -> list[Claim]:
     out = []
     lim_v, lim_n = [], {}
     nl_cmp = []
+    lim_e = []
     for panel in t.panels():
         a = t.get("analytic (Eq. 6)", panel)
         d = t.get("LIM BLWGN", panel)
         ref = np.exp(np.interp(d["x"], a["x"], np.log(np.maximum(a["y"], 1e-300))))
-        v, nums = _consistent(d, ref, rel=0.2)
+        v, why, nums = _eq6_and_exact(d, ref, _exact_at(t, EXACT_LIM, d["x"], panel))
         lim_v.append(v)
-        lim_n[f"LIM/analytic [{panel}]"] = [float(x) for x in d["y"] / ref]
+        lim_e.append(why)
+        for k, x in nums.items():
+            lim_n[f"{k} [{panel}]"] = x
         nl = t.get("NLPM BLWGN", panel)
         nl_cmp.append((panel, _lower(_pool(nl), _pool(d)), _pool(nl)[0], _pool(d)[0]))
+    v7 = _combine(lim_v)
+    why = DECORRELATION if v7 == "differs" and all(
+        e for v, e in zip(lim_v, lim_e) if v == "differs") else ""
     out.append(Claim(7, "lim-analytic", "LIM results agree very well with the analytic model",
-                     _combine(lim_v), lim_n, "each point: analytic inside the 95 % CI ±20 %"))
+                     v7, lim_n, "where an exact correlated-window LIM is computed and the MC "
+                     "agrees with it, it decides (Eq. 6 within 10 %); elsewhere Eq. 6 inside "
+                     "each MC point's 95 % CI ±20 %. 'Very well' holds to the accuracy of the "
+                     "seed's log-scale plot", why))
+    out.append(_exact_claim(7, t, [("LIM BLWGN", EXACT_LIM, p) for p in t.panels()
+                                   if t.has(EXACT_LIM, p)]))
     out.append(Claim(7, "nlpm-lim", "NLPM slightly below LIM (pooled over the RMS points)",
                      _combine([c[1] for c in nl_cmp]),
                      {f"NLPM/LIM [{c[0]}]": c[2] / c[3] if c[3] else math.nan for c in nl_cmp}))
@@ -1057,6 +1139,64 @@ def _claims7(t: Table) -> list[Claim]:
     out.append(Claim(7, "lorentz-below", "1/f² noise (NLPM) is significantly below the analytic "
                      "prediction", v, {"NLPM 1/f² / analytic": [float(x) for x in g["y"] / ref]}))
     return out
+
+
+def _eq6_and_exact(mc: dict, eq6: np.ndarray, exact: np.ndarray | None, rel_eq6=0.2,
+                   rel_exact=0.1, close=0.1) -> tuple[str, str, dict]:
+    """The paper's "LIM ≈ Eq. 6" judged with the exact correlated-window LIM beside it.
+
+    ``exact`` (nan where not computed) is :func:`linkacq.correlated.lim_p_fail` at the MC
+    points.  Where the MC agrees with it (each 95 % CI ±``rel_exact`` holds it) the exact value
+    stands for the LIM: the claim agrees if it is within ``close`` of Eq. 6 at every point, and
+    otherwise differs, explained by the window decorrelation that Eq. 6 (one jitter value per
+    passage) leaves out.  Without an exact value, or where the MC disagrees with it, the MC is
+    compared with Eq. 6 directly (CI ±``rel_eq6``) and a difference stays unexplained.
+    Returns (verdict, explanation, numbers).
+    """
+    v6, _ = _consistent(mc, eq6, rel=rel_eq6)
+    nums = {"MC/Eq. 6": [float(x) for x in mc["y"] / eq6]}
+    have = np.isfinite(exact) if exact is not None else np.zeros(mc["x"].size, bool)
+    if not have.any():
+        return v6, "", nums
+    sub = {k: a[have] for k, a in mc.items()}
+    vx, _ = _consistent(sub, exact[have], rel=rel_exact)
+    ratio = exact[have] / eq6[have]
+    nums.update({"exact/Eq. 6": [float(x) for x in ratio],
+                 "MC/exact": [float(x) for x in sub["y"] / exact[have]], "MC vs exact": vx})
+    if vx == "agrees":
+        if np.all(np.abs(ratio - 1.0) <= close):
+            return "agrees", "", nums
+        return "differs", DECORRELATION, nums
+    return ("differs" if vx == "differs" and v6 != "agrees" else v6), "", nums
+
+
+def _exact_at(t: Table, name, x, panel=None) -> np.ndarray:
+    """Exact-LIM values of series ``name`` at the points x (nan where not computed there)."""
+    e = t.get(name, panel)
+    out = np.full(np.shape(x), np.nan)
+    for i, xi in enumerate(np.atleast_1d(x)):
+        j = np.flatnonzero(np.isclose(e["x"], xi, rtol=1e-6, atol=0))
+        if j.size:
+            out[i] = e["y"][j[0]]
+    return out
+
+
+def _exact_claim(fig, t: Table, pairs, rel=0.1) -> Claim:
+    """linkacq's own check: LIM MC = exact correlated-window LIM wherever both exist."""
+    vs, nums = [], {}
+    for mc_name, ex_name, panel in pairs:
+        d = t.get(mc_name, panel)
+        ex = _exact_at(t, ex_name, d["x"], panel)
+        m = np.isfinite(ex) & _mc_valid(d)
+        if not m.any():
+            continue
+        v, _ = _consistent({k: a[m] for k, a in d.items()}, ex[m], rel=rel)
+        vs.append(v)
+        key = mc_name + (f" [{panel}]" if panel else "")
+        nums[f"{key} MC/exact"] = [float(a) for a in d["y"][m] / ex[m]]
+    return Claim(fig, "lim-exact", "(linkacq) LIM MC equals the exact LIM with correlated "
+                 "windows (linkacq.correlated)", _combine(vs) if vs else "inconclusive", nums,
+                 f"each MC point's 95 % CI ±{rel:.0%} holds the exact value")
 
 
 def _combine(vs: Iterable[str]) -> str:
@@ -1092,17 +1232,27 @@ def _claims8(t: Table) -> list[Claim]:
     out = []
     f_crit = float(t.get("f_crit", "mark")["x"][0])
     an = t.get("analytic (σ up to f_crit)")
-    # low frequency: LIM ≈ analytic
-    v_lo, nums = [], {}
+    # low frequency: LIM ≈ analytic (Eq. 6), judged with the exact correlated-window LIM
+    v_lo, e_lo, nums = [], [], {}
     for ti in (1, 2):
         d = t.get(f"LIM {ti} s")
         m = d["x"] <= 0.05 + 1e-9
-        ref = np.exp(np.interp(d["x"][m], an["x"], np.log(an["y"])))
-        v, _ = _consistent({k: a[m] for k, a in d.items()}, ref, rel=0.2)
+        dm = {k: a[m] for k, a in d.items()}
+        ref = np.exp(np.interp(dm["x"], an["x"], np.log(an["y"])))
+        v, why, n = _eq6_and_exact(dm, ref, _exact_at(t, f"{EXACT_LIM}, {ti} s", dm["x"]))
         v_lo.append(v)
-        nums[f"LIM {ti} s / analytic (f_cut ≤ 50 mHz)"] = [float(x) for x in d["y"][m] / ref]
+        e_lo.append(why)
+        for k, x in n.items():
+            nums[f"{k} ({ti} s, f_cut ≤ 50 mHz)"] = x
+    v8 = _combine(v_lo)
+    why = DECORRELATION if v8 == "differs" and all(
+        e for v, e in zip(v_lo, e_lo) if v == "differs") else ""
     out.append(Claim(8, "low-f", "MC close to the analytic prediction at low cut-off "
-                     "frequencies", _combine(v_lo), nums))
+                     "frequencies", v8, nums, "the exact correlated-window LIM decides where "
+                     "the MC agrees with it (Eq. 6 within 10 %); Eq. 6 is its full-correlation "
+                     "limit. 'Close' holds to the accuracy of the seed's log-scale plot", why))
+    out.append(_exact_claim(8, t, [(f"LIM {ti} s", f"{EXACT_LIM}, {ti} s", None)
+                                   for ti in (1, 2)]))
     for name in ("LIM 1 s", "LIM 2 s", "NLPM-1dof 1 s", "NLPM-1dof 2 s"):
         out.append(_peak_claim(8, t, name, f_crit))
     # LIM asymptote at f_ny
@@ -1400,7 +1550,9 @@ def write_report(out_dir, tables: dict[int, Table], claims: dict[int, list[Claim
              f"{meta['trials_per_point']} trials per Monte Carlo point "
              f"({meta['mc_points']} points, {meta['mc_trials']} trials in all)",
              f"- runtime: {meta['elapsed_s']:.1f} s in all, Monte Carlo {meta['mc_elapsed_s']:.1f} s"
-             f" ({meta['workers']} workers, {meta['cpu_count']} CPUs on {meta['machine']})",
+             f" ({meta['workers']} workers, {meta['cpu_count']} CPUs on {meta['machine']}, "
+             f"executor {meta.get('executor', 'process')}), exact correlated-window LIM "
+             f"{meta.get('exact_s', 0.0):.1f} s",
              f"- rendering: {meta.get('render', 'not run')}", ""]
     if meta["quick"]:
         lines += ["> **Quick mode**: few points and trials. Verdicts that the 95 % intervals "
@@ -1414,7 +1566,10 @@ def write_report(out_dir, tables: dict[int, Table], claims: dict[int, list[Claim
     for cl in claims.values():
         for c in cl:
             tot[c.verdict] = tot.get(c.verdict, 0) + 1
-    lines += [f"Claims: {tot['agrees']} agree, {tot['differs']} differ, "
+    n_expl = sum(c.verdict == "differs" and bool(c.explanation) for cl in claims.values()
+                 for c in cl)
+    lines += [f"Claims: {tot['agrees']} agree, {tot['differs']} differ ({n_expl} of them "
+              "explained), "
               f"{tot['inconclusive']} inconclusive. Quoted numbers: "
               f"{sum(q.verdict == 'agrees' for q in quoted)} of {len(quoted)} agree; the others "
               "differ as errata of CONVENTIONS.md explain"
@@ -1430,7 +1585,7 @@ def write_report(out_dir, tables: dict[int, Table], claims: dict[int, list[Claim
                   "| claim (paper) | linkacq numbers | verdict |", "|---|---|---|"]
         for c in claims[n]:
             nums = c.numbers_text() + (f" — {c.detail}" if c.detail else "")
-            lines.append(f"| {c.paper} | {nums.replace('|', '/')} | **{c.verdict}** |")
+            lines.append(f"| {c.paper} | {nums.replace('|', '/')} | **{c.label}** |")
         lines.append("")
     lines += ["## Numbers quoted in the paper", "",
               "Tolerance: 2 % or half a unit of the last printed digit, whichever is larger.", "",
@@ -1474,7 +1629,8 @@ def run_all(out_dir, cfg: Config, figures: Iterable[int] | None = None) -> dict:
         mc.close()
     meta = dict(quick=cfg.quick, seed=cfg.seed, trials_per_point=cfg.n_trials,
                 mc_points=len(mc.cache), mc_trials=mc.total_trials, mc_elapsed_s=mc.elapsed_s,
-                mc_errors=mc.errors, build_s=time.perf_counter() - t0, figure_s=fig_s,
+                mc_errors=mc.errors, exact_s=mc.exact_s, executor=str(cfg.executor),
+                build_s=time.perf_counter() - t0, figure_s=fig_s,
                 figure_mc=fig_mc, workers=cfg.workers or os.cpu_count() or 1,
                 cpu_count=os.cpu_count() or 1, machine=platform.machine() or "?",
                 figures=list(figures or FIGURES))
@@ -1491,7 +1647,8 @@ def finish(out_dir, meta: dict) -> tuple[str, dict]:
     text = write_report(out_dir, tables, claims, quoted, meta)
     with open(os.path.join(out_dir, "meta.json"), "w", encoding="utf-8") as fh:
         json.dump(meta, fh, indent=1)
-    summary = {"claims": {str(n): [dict(key=c.key, verdict=c.verdict) for c in cl]
+    summary = {"claims": {str(n): [dict(key=c.key, verdict=c.verdict, label=c.label)
+                              for c in cl]
                           for n, cl in claims.items()},
                "quoted": [dict(key=x.key, paper=x.paper, value=x.value, verdict=x.verdict)
                           for x in quoted]}

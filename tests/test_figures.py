@@ -77,9 +77,24 @@ def test_report_verdicts_are_those_of_the_csv_data(quick_run):
     summary = json.loads((out / "claims.json").read_text(encoding="utf-8"))
     for n in F.FIGURES:
         t = F.Table.from_csv(out / f"fig{n}.csv")
-        again = [dict(key=c.key, verdict=c.verdict) for c in F.evaluate_claims(n, t)]
+        again = [dict(key=c.key, verdict=c.verdict, label=c.label)
+                 for c in F.evaluate_claims(n, t)]
         assert again == summary["claims"][str(n)]
         assert all(c["verdict"] in ("agrees", "differs", "inconclusive") for c in again)
+        assert all(c["label"] == c["verdict"] or c["label"].startswith(c["verdict"] + ": ")
+                   for c in again)
+
+
+@pytest.mark.timeout(900)
+def test_quick_fig8_has_the_exact_correlated_lim(quick_run):
+    out, _ = quick_run
+    t = F.Table.from_csv(out / "fig8.csv")
+    two = t.get(f"{F.EXACT_LIM}, 2 s")
+    assert two["x"].size >= 5 and np.all(np.isfinite(two["y"])) and two["x"].max() <= 0.25
+    one = t.get(f"{F.EXACT_LIM}, 1 s")
+    assert one["x"].size >= 1 and abs(one["y"][0] - 0.01198) < 2e-4  # 50 mHz, 4 windows
+    text = (out / "report.md").read_text(encoding="utf-8")
+    assert "exact/Eq. 6" in text
 
 
 @pytest.mark.timeout(900)
@@ -234,13 +249,94 @@ def test_table_csv_round_trip(tmp_path):
     assert d["y"][0] == 3.0 and math.isnan(d["y"][1]) and d["trials"][0] == 5
 
 
-def test_dask_flag_without_executor_is_a_clear_error(tmp_path):
-    from linkacq import montecarlo
+def _low_f_table(lim_over_eq6, exact_over_eq6, n=200_000):
+    """Synthetic Fig. 8 data at f_cut = 50 mHz: Eq. 6, the exact LIM and LIM MC points."""
+    t = F.Table()
+    f = np.array([0.01, 0.05, 0.1])
+    an = 0.015 * (f / 0.05)
+    t.add("analytic (σ up to f_crit)", f, an)
+    for ti in (1, 2):
+        p = 0.015 * lim_over_eq6
+        lo, hi = F._wilson(round(p * n), n)
+        t.add(f"LIM {ti} s", 0.05, p, y_lo=lo, y_hi=hi, trials=n, failures=round(p * n))
+        t.add(f"{F.EXACT_LIM}, {ti} s", 0.05, 0.015 * exact_over_eq6)
+    t.add("f_crit", [0.125, 0.125], [0, 1], panel="mark")
+    return t
 
-    if hasattr(montecarlo, "dask_executor") or hasattr(montecarlo, "DaskExecutor"):
-        pytest.skip("this linkacq has a Dask executor")
-    r = subprocess.run([sys.executable, "-m", "linkacq", "figures", "--out", str(tmp_path),
-                        "--quick", "--dask", "tcp://127.0.0.1:1"], capture_output=True,
-                       text=True, cwd=ROOT, timeout=120)
-    assert r.returncode == 2
-    assert re.search(r"--dask .*no Dask executor", r.stderr)
+
+def _claim(n, t, key):
+    return {c.key: c for c in F.evaluate_claims(n, t)}[key]
+
+
+def test_fig8_low_f_claim_is_judged_with_the_exact_correlated_lim():
+    # MC = exact = 0.8 × Eq. 6: the paper's 'close' differs, explained by decorrelation
+    c = _claim(8, _low_f_table(0.8, 0.8), "low-f")
+    assert c.verdict == "differs" and c.explanation == F.DECORRELATION
+    assert c.label == f"differs: explained ({F.DECORRELATION})"
+    assert _claim(8, _low_f_table(0.8, 0.8), "lim-exact").verdict == "agrees"
+    # exact = Eq. 6 and MC agrees: the paper's claim holds
+    assert _claim(8, _low_f_table(1.0, 1.0), "low-f").verdict == "agrees"
+    # MC off the exact value (and off Eq. 6): linkacq's check fails, nothing is explained
+    c = _claim(8, _low_f_table(0.5, 0.8), "low-f")
+    assert c.verdict == "differs" and c.label == "differs: unexplained"
+    assert _claim(8, _low_f_table(0.5, 0.8), "lim-exact").verdict == "differs"
+    # without exact values the MC is compared with Eq. 6 alone (old behaviour)
+    t = _low_f_table(0.5, 0.8)
+    t.cols["y"] = [math.nan if s.startswith(F.EXACT_LIM) else y
+                   for s, y in zip(t.cols["series"], t.cols["y"])]
+    c = _claim(8, t, "low-f")
+    assert c.verdict == "differs" and not c.explanation
+    assert _claim(8, t, "lim-exact").verdict == "inconclusive"
+
+
+def test_fig7_lim_claim_uses_the_exact_value_where_computed():
+    n = 200_000
+    t = F.Table()
+    s = np.linspace(5.0, 110.0, 106)
+    t.add("analytic (Eq. 6)", s, 1e-3 * s, panel="D_t = 1.5 R_d")
+    for x, ratio in ((45.0, 0.85), (80.0, 0.95)):
+        p = 1e-3 * x * ratio
+        lo, hi = F._wilson(round(p * n), n)
+        t.add("LIM BLWGN", x, p, panel="D_t = 1.5 R_d", y_lo=lo, y_hi=hi, trials=n,
+              failures=round(p * n))
+    t.add(F.EXACT_LIM, 45.0, 1e-3 * 45 * 0.85, panel="D_t = 1.5 R_d")
+    c = _claim(7, t, "lim-analytic")
+    assert c.label.startswith("differs: explained")
+    assert _claim(7, t, "lim-exact").verdict == "agrees"
+    moved = t.scale(F.EXACT_LIM, 1 / 0.85, panel="D_t = 1.5 R_d")
+    assert _claim(7, moved, "lim-exact").verdict == "differs"
+    assert not _claim(7, moved, "lim-analytic").explanation
+
+
+def test_executor_spec_errors_are_one_line(tmp_path):
+    for args, msg in ((["--executor", "bogus"], r"--executor bogus: executor spec"),
+                      (["--dask", "serial"], r"--dask serial: give tcp://host:port"),
+                      (["--dask", "local", "--executor", "process"], r"give one of them")):
+        r = subprocess.run([sys.executable, "-m", "linkacq", "figures", "--out", str(tmp_path),
+                            "--quick", *args], capture_output=True, text=True, cwd=ROOT,
+                           timeout=120)
+        assert r.returncode == 2, r.stderr
+        assert re.search(msg, r.stderr), r.stderr
+
+
+@pytest.mark.timeout(300)
+def test_fig11_on_a_dask_local_cluster_gives_the_serial_counts():
+    pytest.importorskip("distributed")
+    from linkacq.distributed import make_executor
+
+    def build(executor):
+        cfg = F.Config(quick=True, seed=4, trials=64, executor=executor, workers=1)
+        mc = F.MCRunner(cfg)
+        try:
+            return F.build_figure(11, cfg, mc), mc.errors
+        finally:
+            mc.close()
+
+    serial, err = build("serial")
+    assert not err
+    with make_executor("local", workers=1) as ex:
+        dask, err = build(ex)
+    assert not err
+    for c in ("panel", "series", "x", "trials", "failures"):
+        assert dask.cols[c] == serial.cols[c], c
+    assert sum(serial.cols["trials"]) > 0

@@ -1,12 +1,16 @@
 """Sub-command ``figures``: reproduce the seed's figures, quoted numbers and claims.
 
-    linkacq figures --out DIR [--quick] [--seed S] [--trials N] [--workers W] [--dask ADDR]
+    linkacq figures --out DIR [--quick] [--seed S] [--trials N] [--workers W]
+                    [--executor SPEC | --dask ADDR]
 
 writes ``figN.csv`` (tidy plotted data), ``figN.png``, ``report.md``, ``meta.json`` and
 ``claims.json`` into DIR.  The data and the claims come from :mod:`linkacq.figures`; the PNGs
 are drawn by ``python -m app.figures_render DIR`` in a subprocess, so that the core package
 never imports a plotting library.  ``--quick`` uses few points and trials (a few minutes on two
-cores); the default uses 6E4 trials per Monte Carlo point, as the seed.
+cores); the default uses 6E4 trials per Monte Carlo point, as the seed.  The Monte Carlo runs
+on the executor of :func:`linkacq.distributed.make_executor` named by ``--executor`` (or
+``--dask``): a local process pool by default, a Dask LocalCluster or a remote scheduler; the
+counts do not depend on it.
 """
 
 from __future__ import annotations
@@ -63,28 +67,51 @@ def register(sub) -> None:
                    help="trials per Monte Carlo point (default 60000, quick 2000)")
     p.add_argument("--workers", type=_nonneg_int("workers"), default=0,
                    help="local worker processes (default: all CPU cores)")
+    p.add_argument("--executor", metavar="SPEC", default=None,
+                   help="where the Monte Carlo runs: 'process' (default, local pool), "
+                        "'serial', 'local' (a Dask LocalCluster of --workers processes) or "
+                        "'tcp://host:port' (a Dask scheduler)")
     p.add_argument("--dask", metavar="ADDR", default=None,
-                   help="run the Monte Carlo on a Dask scheduler at ADDR (needs the Dask "
-                        "executor of linkacq.montecarlo)")
+                   help="run the Monte Carlo on Dask: ADDR = tcp://host:port of a scheduler, "
+                        "or 'local' for a LocalCluster (same as --executor ADDR)")
     p.add_argument("--figures", type=_figure_list, default=None, metavar="LIST",
                    help="only these figures, e.g. 1,2,8 (default all)")
     p.add_argument("--no-render", action="store_true", help="skip the PNG rendering")
     p.set_defaults(func=_run)
 
 
-def _dask_executor(addr):
-    """The Dask executor of linkacq.montecarlo, or a clear error if this version has none."""
-    from .. import montecarlo
+def _executor_spec(args) -> str:
+    """The executor spec of --executor / --dask (one of them), validated without connecting."""
+    from ..distributed import parse_spec
 
-    for name in ("dask_executor", "DaskExecutor"):
-        factory = getattr(montecarlo, name, None)
-        if callable(factory) and getattr(factory, "__doc__", None):
-            try:
-                return factory(addr)
-            except Exception as exc:  # connection errors etc.: one line for the user
-                raise CLIError(f"--dask {addr}: cannot connect ({type(exc).__name__}: {exc})") from None
-    raise CLIError(f"--dask {addr}: this linkacq has no Dask executor "
-                   "(linkacq.montecarlo.dask_executor / DaskExecutor); run without --dask")
+    if args.dask and args.executor:
+        raise CLIError(f"--dask {args.dask} and --executor {args.executor}: give one of them")
+    if args.dask:
+        kind, _ = parse_spec_or_error(parse_spec, args.dask, "--dask")
+        if kind not in ("local", "remote"):
+            raise CLIError(f"--dask {args.dask}: give tcp://host:port of a Dask scheduler or "
+                           "'local' (for 'serial'/'process' use --executor)")
+        return args.dask
+    spec = args.executor or "process"
+    parse_spec_or_error(parse_spec, spec, "--executor")
+    return spec
+
+
+def parse_spec_or_error(parse, spec, flag):
+    try:
+        return parse(spec)
+    except ValueError as exc:
+        raise CLIError(f"{flag} {spec}: {exc}") from None
+
+
+def _open_executor(spec, workers, flag):
+    """make_executor(spec) with connection/installation problems as one-line CLI errors."""
+    from ..distributed import make_executor
+
+    try:
+        return make_executor(spec, workers)
+    except ValueError as exc:
+        raise CLIError(f"{flag} {spec}: {exc}") from None
 
 
 def _render(out_dir) -> str:
@@ -109,17 +136,22 @@ def _render(out_dir) -> str:
 def _run(args) -> int:
     from .. import figures
 
-    executor = "process"
-    if args.dask:
-        executor = _dask_executor(args.dask)
-    cfg = figures.Config(quick=args.quick, seed=args.seed, trials=args.trials or None,
-                         executor=executor, workers=args.workers or None,
-                         progress=lambda m: print(f"[figures] {m}", file=sys.stderr, flush=True))
+    spec = _executor_spec(args)
+    flag = "--dask" if args.dask else "--executor"
     t0 = time.perf_counter()
-    try:
-        meta = figures.run_all(args.out, cfg, args.figures)
-    except OSError as exc:
-        raise CLIError(f"--out {args.out}: {exc.strerror or exc}") from None
+    workers = args.workers or os.cpu_count() or 1
+    if spec == "process" and workers <= 1:
+        spec = "serial"
+    with _open_executor(spec, workers, flag) as executor:
+        cfg = figures.Config(quick=args.quick, seed=args.seed, trials=args.trials or None,
+                             executor=executor, workers=args.workers or None,
+                             progress=lambda m: print(f"[figures] {m}", file=sys.stderr,
+                                                      flush=True))
+        try:
+            meta = figures.run_all(args.out, cfg, args.figures)
+        except OSError as exc:
+            raise CLIError(f"--out {args.out}: {exc.strerror or exc}") from None
+    meta["executor"] = spec
     meta["render"] = "skipped (--no-render)" if args.no_render else _render(args.out)
     meta["elapsed_s"] = time.perf_counter() - t0
     text, summary = figures.finish(args.out, meta)
@@ -127,8 +159,10 @@ def _run(args) -> int:
     for cl in summary["claims"].values():
         for c in cl:
             n[c["verdict"]] += 1
+    n_expl = sum(c["label"].startswith("differs: explained") for cl in summary["claims"].values()
+                 for c in cl)
     print(f"wrote {args.out}/report.md: {len(meta['figures'])} figures, claims {n['agrees']} "
-          f"agree / {n['differs']} differ / {n['inconclusive']} inconclusive, "
+          f"agree / {n['differs']} differ ({n_expl} explained) / {n['inconclusive']} inconclusive, "
           f"{len(summary['quoted'])} quoted numbers; {meta['elapsed_s']:.1f} s "
           f"(Monte Carlo {meta['mc_elapsed_s']:.1f} s, {meta['mc_points']} points); "
           f"rendering: {meta['render']}")
