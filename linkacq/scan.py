@@ -60,30 +60,38 @@ def theta_at_arc_length(s, pitch: float, theta0=None):
     s = np.asarray(s, dtype=float)
     u = s / a
     th = np.sqrt(2.0 * u) if theta0 is None else np.broadcast_to(np.asarray(theta0, float), u.shape).copy()
-    if th.ndim == 0:
-        th = th.reshape(1)
-    u = np.broadcast_to(u, th.shape)
-    # in-place passes, one sqrt per iteration and asinh θ = log(θ + sqrt(1 + θ²)) (θ >= 0):
-    # the Monte Carlo's θ(t) of every sample spent ~3x longer in the textbook form
-    q = np.empty_like(th)
-    g = np.empty_like(th)
+    th = th.reshape(-1)
+    u = np.broadcast_to(u, s.shape).reshape(-1)
+    out = th                                   # converged values are written through `idx`
+    idx = None                                 # None: all elements still iterate
+    # in-place passes, one sqrt per iteration and asinh θ = log(θ + sqrt(1 + θ²)) (θ >= 0);
+    # once most elements have converged only the rest iterate (the Monte Carlo's start values
+    # are within 1e-6 rad for most samples, but blocks near the centre start far off, and a
+    # loop until *all* converge made every sample pay for the worst one)
     for _ in range(_NEWTON_MAX):
-        np.multiply(th, th, out=q)
+        q = th * th
         q += 1.0
         np.sqrt(q, out=q)
-        np.add(th, q, out=g)
-        np.log(g, out=g)                    # asinh θ
+        g = th + q
+        np.log(g, out=g)                       # asinh θ
         g += th * q
         g *= 0.5
         g -= u
-        g /= q                              # Newton step
+        g /= q                                 # Newton step
         th -= g
         np.maximum(th, 0.0, out=th)
         np.abs(g, out=g)
-        # max |step| <= rtol (1 + min θ) implies |step_i| <= rtol (1 + θ_i) for every element
-        if g.max(initial=0.0) <= _NEWTON_RTOL * (1.0 + th.min(initial=np.inf)):
+        todo = g > _NEWTON_RTOL * (1.0 + th)
+        if idx is not None:
+            out[idx] = th
+        n_todo = int(np.count_nonzero(todo))
+        if n_todo == 0:
             break
-    return th.reshape(s.shape)
+        if n_todo < 0.5 * todo.size:
+            sub = np.flatnonzero(todo)
+            idx = sub if idx is None else idx[sub]
+            th, u = th[sub], u[sub]
+    return out.reshape(s.shape)
 
 
 def beam_position(theta, pitch: float, j_r=0.0, j_t=0.0):
