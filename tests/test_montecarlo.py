@@ -116,17 +116,32 @@ def test_two_dof_equals_one_dof_below_fcrit_and_exceeds_it_above():
 
 
 @pytest.mark.slow
-@pytest.mark.skip(reason="~5 min at 300 trials and still underpowered: the 6σ reach of RMS "
-                  "3.5 R_d spans ~30 tracks × ~70 windows × ~40 samples; needs a faster "
-                  "noise.JitterSampler interpolation (≈ 3 µs/sample now)")
 def test_nlpm_rises_again_beyond_two_rd_while_hsm_falls():
-    """Sec. 5.4 (LSD 300, 1 dof): RMS = 2 R_d at f_min = 0.4 Hz; at 1.2 Hz (RMS = 3.5 R_d) the
-    NLPM fails more often, the HSM less.  (Expensive: the 6σ reach spans ~30 tracks.)"""
-    n = 300
-    nl = [run(_m1("nlpm", f, lsd=300.0), n).p_fail for f in (0.4, 1.2)]
-    hs = [run(_m1("hsm", f, lsd=300.0), n).p_fail for f in (0.4, 1.2)]
-    assert nl[1] > nl[0] + 3 * math.hypot(se(nl[0], n), se(nl[1], n))
-    assert hs[1] <= hs[0]
+    """Sec. 5.4 (BLWGN, LSD 300 µrad/√Hz two-sided, 1 dof): RMS = 2 R_d at f_min = 0.4 Hz; far
+    beyond it (2 Hz, RMS = 4.5 R_d) the NLPM fails more often — the beam sweeps across the
+    target too fast to collect E_crit — while the HSM, which counts any instant within R_d,
+    does not fail more (it keeps falling, Sec. 5.4 and Fig. 11).
+
+    Scenario redesigned from the M1 geometry so the claim is measurable in ~600 trials per
+    point: with M1's overlapping tracks (D_t = 203 µrad < 2 R_d) P_fail stays below ~1/300 up
+    to 2 Hz (0 failures in 60 trials at 0.4, 1.2 and 2 Hz); a pitch of 400 µrad (fewer relevant
+    tracks, no overlap) makes the NLPM's rise ~7 % at 2 Hz, and σ_uc = 300 µrad keeps the scan
+    (and the lattice span of the band-limited jitter) short.  The physics of the claim — energy
+    lost by a beam moving across the target faster than the integration time resolves —
+    does not depend on either.  600 trials per point: at 300 (seed 3) the NLPM went from 2.0 %
+    to 6.3 %, only 2.6 standard errors.  ~50 s CPU, on two workers."""
+    n = 600
+    geo = dict(track_pitch=400.0, sigma_uc=300.0)
+
+    def p(model, f):
+        r = mc.run(_m1(model, f, lsd=300.0, **geo), n, 3, executor="process", workers=2)
+        return r.p_fail, r.inside
+
+    (nl0, n0), (nl1, n1) = p("nlpm", 0.4), p("nlpm", 2.0)
+    (hs0, m0), (hs1, m1) = p("hsm", 0.4), p("hsm", 2.0)
+    assert nl1 > nl0 + 3 * math.hypot(se(nl0, n0), se(nl1, n1))
+    assert hs1 <= hs0
+    assert nl1 > hs1 + 3 * math.hypot(se(hs1, m1), se(nl1, n1))
 
 
 def test_p_fail_peaks_near_fcrit():
