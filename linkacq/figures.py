@@ -413,10 +413,9 @@ class Claim:
     @property
     def label(self) -> str:
         """The verdict as printed: "differs: explained (…)" where an explanation holds."""
-        if self.verdict == "differs":
-            return (f"differs: explained ({self.explanation})" if self.explanation
-                    else "differs: unexplained")
-        return self.verdict
+        if self.verdict == "differs" and self.explanation:
+            return f"differs: explained ({self.explanation})"
+        return self.verdict  # other differences are explained (or not) in the detail text
 
     def numbers_text(self) -> str:
         return ", ".join(f"{k} = {_fmt(v)}" for k, v in self.numbers.items())

@@ -278,7 +278,7 @@ def test_fig8_low_f_claim_is_judged_with_the_exact_correlated_lim():
     assert _claim(8, _low_f_table(1.0, 1.0), "low-f").verdict == "agrees"
     # MC off the exact value (and off Eq. 6): linkacq's check fails, nothing is explained
     c = _claim(8, _low_f_table(0.5, 0.8), "low-f")
-    assert c.verdict == "differs" and c.label == "differs: unexplained"
+    assert c.verdict == "differs" and c.label == "differs"
     assert _claim(8, _low_f_table(0.5, 0.8), "lim-exact").verdict == "differs"
     # without exact values the MC is compared with Eq. 6 alone (old behaviour)
     t = _low_f_table(0.5, 0.8)
