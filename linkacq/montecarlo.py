@@ -489,8 +489,12 @@ def _theta_at(plan: _Plan, times, start_times):
     ts = np.clip(start_times, 0.0, plan.t_end)
     th_s = sp.theta_at(ts)
     rate = sp.angular_rate(th_s)
+    # second-order Taylor start, dω/dt = −ω² θ/(1 + θ²): one Newton iteration fewer than the
+    # linear start (the solution is still Newton-converged to 1e-13)
+    accel = -0.5 * rate * rate * th_s / (1.0 + th_s * th_s)
     tc = np.clip(times, 0.0, plan.t_end)
-    guess = np.maximum(th_s[..., None] + rate[..., None] * (tc - ts[..., None]), 0.0)
+    tau = tc - ts[..., None]
+    guess = np.maximum(th_s[..., None] + tau * (rate[..., None] + accel[..., None] * tau), 0.0)
     return theta_at_arc_length(sp.speed * tc, sp.pitch, guess)
 
 
