@@ -87,6 +87,13 @@ MIN_STEPS_PER_WINDOW = 4
 _BUCKET_RATIO = 2.0 ** (1.0 / 3.0)
 _Z95 = 1.959963984540054
 _BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+#: glibc malloc settings of the pool workers: arrays of a few MB are allocated and freed for
+#: every bucket; with the default (dynamic) mmap threshold many of them were fresh mmaps, so
+#: every block paid page faults and kernel page zeroing (BM1: 103k minor faults and 0.22 s system
+#: time per 3000 trials -> 7k and 0.05 s; BM2 0.11 -> 0.02 s).  Keeping them on the heap costs
+#: a flat, bounded RSS (freed memory above 512 MB is still returned).
+_MALLOC_VARS = {"MALLOC_MMAP_THRESHOLD_": str(256 << 20), "MALLOC_TRIM_THRESHOLD_": str(512 << 20),
+                "MALLOC_TOP_PAD_": str(64 << 20)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -771,16 +778,19 @@ class ProcessExecutor(FuturesExecutor):
     Create one and pass it to several :func:`run` calls to keep the workers (and their cached
     scenario plans) alive; ``executor="process"`` makes a fresh pool per run.  Workers come
     from a fork server (safe with the threads of a dashboard) started with one BLAS thread
-    per process (unless the environment already says otherwise).
+    per process and heap-allocating malloc settings (``_MALLOC_VARS``), unless the environment
+    already says otherwise.
     """
 
     def __init__(self, workers: int | None = None):
         workers = _check_workers(workers)
         # one BLAS thread per worker: the workers already fill the cores, and oversubscribed
         # BLAS threads halved the throughput of two workers on two cores (benchmarks/bench_mc.py)
-        saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
+        saved = {k: os.environ.get(k) for k in (*_BLAS_THREAD_VARS, *_MALLOC_VARS)}
         for k in _BLAS_THREAD_VARS:
             os.environ.setdefault(k, "1")
+        for k, v in _MALLOC_VARS.items():
+            os.environ.setdefault(k, v)
         try:
             if "forkserver" in multiprocessing.get_all_start_methods():
                 ctx = multiprocessing.get_context("forkserver")
