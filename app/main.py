@@ -24,6 +24,7 @@ from linkacq import spectra
 from linkacq.scenario import PRESETS, Choice, Count, Quantity, Scenario, ScenarioError
 
 from app import curves, plots, scheduler
+from app.scheduler import LIVE_DASHBOARDS
 from app import state as appstate
 
 hv.extension("bokeh", logo=False)
@@ -82,7 +83,7 @@ class LogSlider:
         lo, hi = (p.softbounds if p.softbounds and None not in p.softbounds
                   else LOG_RANGES.get(name, p.bounds))
         self.widget = pn.widgets.FloatSlider(
-            name=_label(p), start=math.log10(lo), end=math.log10(hi), step=0.01,
+            label=_label(p), start=math.log10(lo), end=math.log10(hi), step=0.01,
             value=self._to(value), format=_LogFormatter(), css_classes=[f"ctl-{name}"])
 
     @staticmethod
@@ -116,15 +117,15 @@ class Control:
         if isinstance(p, Choice):
             labels = CHOICE_LABELS.get(name, {})
             opts = {labels.get(o, str(o)): o for o in p.objects}
-            self.widget = pn.widgets.Select(name=p.label, options=opts, value=value,
+            self.widget = pn.widgets.Select(label=p.label, options=opts, value=value,
                                             css_classes=cls, **desc)
         elif isinstance(p, Count):
             lo, hi = p.bounds
-            self.widget = pn.widgets.IntInput(name=p.label, value=value, start=lo, end=hi, step=2,
+            self.widget = pn.widgets.IntInput(label=p.label, value=value, start=lo, end=hi, step=2,
                                               css_classes=cls, **desc)
         elif isinstance(p, Quantity) and p.allow_None:
             lo, hi = p.bounds
-            self.widget = pn.widgets.FloatInput(name=_label(p) + " (empty = auto)", value=value,
+            self.widget = pn.widgets.FloatInput(label=_label(p) + " (empty = auto)", value=value,
                                                 start=lo, end=hi, css_classes=cls, **desc)
         elif isinstance(p, Quantity) and p.log_scale and (p.softbounds or name in LOG_RANGES):
             self._log = LogSlider(name, p, value)
@@ -132,11 +133,11 @@ class Control:
         elif isinstance(p, Quantity) and p.softbounds:
             lo, hi = p.softbounds
             self.widget = pn.widgets.EditableFloatSlider(
-                name=_label(p), start=lo, end=hi, fixed_start=p.bounds[0], fixed_end=p.bounds[1],
+                label=_label(p), start=lo, end=hi, fixed_start=p.bounds[0], fixed_end=p.bounds[1],
                 step=_nice_step(lo, hi), value=value, css_classes=cls)
         else:
             lo, hi = p.bounds
-            self.widget = pn.widgets.FloatInput(name=_label(p), value=value, start=lo, end=hi,
+            self.widget = pn.widgets.FloatInput(label=_label(p), value=value, start=lo, end=hi,
                                                 css_classes=cls, **desc)
         has_desc = "description" in type(self.widget).param
         self.view = self.widget if has_desc else pn.Row(
@@ -211,7 +212,7 @@ class Dashboard(pn.viewable.Viewer):
                          for g in GROUPS.values() for n in g}
         for c in self.controls.values():
             c.widget.param.watch(lambda ev, c=c: self._on_control(c), "value")
-        self.preset = pn.widgets.Select(name="Preset", options=["(custom)"] + list(PRESETS),
+        self.preset = pn.widgets.Select(label="Preset", options=["(custom)"] + list(PRESETS),
                                         value="(custom)", css_classes=["ctl-preset"],
                                         description="Load one of the seed's scenarios (Table 1, "
                                                     "Sec. 4–5); every field stays editable.")
@@ -221,13 +222,13 @@ class Dashboard(pn.viewable.Viewer):
         self.upload_help = pn.pane.Markdown(
             "PSD table: CSV of f [Hz], PSD [µrad²/Hz] (sidedness as selected above).",
             styles={"font-size": "0.85em"})
-        self.mc_on = pn.widgets.Checkbox(name="Monte Carlo for the visible view", value=True)
-        self.trials = pn.widgets.IntInput(name="MC trials per batch", value=TRIALS_DEFAULT,
+        self.mc_on = pn.widgets.Checkbox(label="Monte Carlo for the visible view", value=True)
+        self.trials = pn.widgets.IntInput(label="MC trials per batch", value=TRIALS_DEFAULT,
                                           start=100, end=10_000_000, step=1000,
                                           css_classes=["ctl-trials"],
                                           description="Trials of every batch after the first "
                                                       "(the first has 1000, one MC block).")
-        self.seed_input = pn.widgets.IntInput(name="MC seed", value=self.seed, start=0,
+        self.seed_input = pn.widgets.IntInput(label="MC seed", value=self.seed, start=0,
                                               end=appstate.MAX_SEED, css_classes=["ctl-seed"],
                                               description="Same scenario + seed → same MC points.")
         for w in (self.mc_on, self.trials):
@@ -249,11 +250,25 @@ class Dashboard(pn.viewable.Viewer):
         self._build_views()
         sched = sched or scheduler.get_scheduler()
         self.mc_unavailable = scheduler.mc_available(sched.run_path)
+        # The MC registration is released by whichever comes first: the session-destroyed
+        # callback (Bokeh discards a closed tab's session after --unused-session-lifetime, checked
+        # every --check-unused-sessions ms), a failure below, or — as a backstop — this object
+        # being garbage-collected (the scheduler holds its callback weakly).
         self.mc = sched.open_session(self._mc_updated)
-        if self._doc is not None and self._doc.session_context is not None:
+        self._served = self._doc is not None and self._doc.session_context is not None
+        if self._served:
             pn.state.on_session_destroyed(self._destroyed)
-        self._sync_controls()
-        self._refresh(restart=True, url=False)
+            # A closed tab stops its MC at once (the session is destroyed only later): pushes
+            # queued for a dead socket hold the document lock and, while they wait, Bokeh counts
+            # the session as in use (expiration blocked) and never discards it.
+            self._doc.on_event("connection_lost", self._connection_lost)
+        try:
+            self._sync_controls()
+            self._refresh(restart=True, url=False)
+        except BaseException:
+            self.mc.close()
+            raise
+        LIVE_DASHBOARDS.add(self)
 
     # --- layout -----------------------------------------------------------------------------
     def _build_views(self):
@@ -444,8 +459,11 @@ class Dashboard(pn.viewable.Viewer):
     def _mc_updated(self):
         """Called from the scheduler's thread: push to the browser on the session's own loop."""
         doc = self._doc
-        if doc is None or doc.session_context is None:
+        if not self._served:  # no server (unit tests, notebooks): push directly
             self._push_mc()
+            return
+        if doc.session_context is None:  # destroyed: never touch its models from this thread
+            self.mc.close()
             return
         with self._lock:
             if self._mc_pending:
@@ -522,8 +540,12 @@ class Dashboard(pn.viewable.Viewer):
     def _json(self):
         return io.StringIO(appstate.scenario_json(self.scenario))
 
+    def _connection_lost(self, event):
+        self.mc.close()
+
     def _destroyed(self, session_context):
         self.mc.close()
+        self._mc_results = []
 
 
 def create_app() -> pn.viewable.Viewable:

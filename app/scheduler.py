@@ -1,6 +1,6 @@
 """Monte Carlo scheduling for the dashboard (no GUI import).
 
-* ONE process pool per server process (``os.cpu_count() − 1`` workers at nice 10, created lazily; one
+* ONE process pool per server process (usable CPUs − 1 workers, from ``os.sched_getaffinity``, at nice 10, created lazily; one
   core stays with the server so the UI keeps up) shared by all
   sessions: the global limit on MC worker processes.
 * A per-session queue of jobs (one job = one batch of trials of one sweep point); the scheduler
@@ -22,11 +22,13 @@ of the local pool (queued jobs are still cancelled at once; running ones finish 
 from __future__ import annotations
 
 import importlib
+import inspect
 import math
 import multiprocessing as mp
 import os
 import queue
 import threading
+import weakref
 import zlib
 from collections import deque
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
@@ -52,6 +54,14 @@ def _init_worker(arr, nice: int = 0) -> None:
             os.nice(nice)
         except OSError:
             pass
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (a container's cpuset / taskset), not the host's count."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
 
 
 def run_path() -> str:
@@ -136,7 +146,7 @@ class Scheduler:
     def __init__(self, max_workers: int | None = None,
                  executor_factory: Callable[[], Executor] | None = None, run: str | None = None):
         # one core stays with the server process (widgets, plots) where there are several
-        self.max_workers = max_workers or max(1, (os.cpu_count() or 1) - 1)
+        self.max_workers = max_workers or max(1, usable_cpus() - 1)
         self._factory = executor_factory
         self.run_path = run or run_path()
         self._executor: Executor | None = None
@@ -145,7 +155,7 @@ class Scheduler:
         self._rr: deque[MCSession] = deque()
         self._in_flight: dict[Future, Job] = {}
         self._free_slots = list(range(N_SLOTS - 1, -1, -1))
-        self._events: queue.Queue = queue.Queue()
+        self._events: queue.SimpleQueue = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
         self._cancel_arr = None
         self.completed_jobs = 0
@@ -220,7 +230,9 @@ class Scheduler:
             ev = self._events.get()
             if ev == "stop":
                 return
-            if isinstance(ev, tuple):
+            if isinstance(ev, tuple) and ev[0] == "close":
+                ev[1].close()
+            elif isinstance(ev, tuple):
                 self._finish(*ev)
             self._dispatch()
 
@@ -282,7 +294,7 @@ class MCSession:
         self.scheduler = scheduler
         self.slot = slot
         self.generation = epoch
-        self.on_update = on_update
+        self.on_update = on_update  # held weakly if a bound method (see the property)
         self.queue: deque[Job] = deque()
         self.points: list[tuple[str, float, str]] = []  # (key, x, label)
         self.counts: dict[tuple[str, int], PointCounts] = {}
@@ -291,6 +303,25 @@ class MCSession:
         self.errors: list[str] = []
         self.closed = False
         self._lock = threading.Lock()
+
+    @property
+    def on_update(self) -> Callable[[], None] | None:
+        ref = self._on_update
+        return ref() if isinstance(ref, weakref.WeakMethod) else ref
+
+    @on_update.setter
+    def on_update(self, cb: Callable[[], None] | None) -> None:
+        # A bound method is held weakly: this registration (kept by the server-wide scheduler)
+        # must never keep a dashboard — and through it a whole Bokeh document — alive. If the
+        # owner is collected without having closed the session, the session closes itself.
+        if inspect.ismethod(cb):
+            self._on_update = weakref.WeakMethod(cb)
+            # finalizers run inside the garbage collector, on any thread, possibly while this
+            # session's lock is held: only post a message (SimpleQueue.put is reentrant-safe);
+            # the dispatcher thread closes the session.
+            weakref.finalize(cb.__self__, self.scheduler._events.put, ("close", self))
+        else:
+            self._on_update = cb
 
     def start(self, points: list[tuple[float, dict]], trials: int, seed: int,
               max_batches: int = MAX_BATCHES, first_batch: int = FIRST_BATCH,
@@ -363,6 +394,9 @@ class MCSession:
             self._notify()
 
     def _notify(self) -> None:
+        if isinstance(self._on_update, weakref.WeakMethod) and self.on_update is None:
+            self.close()  # the owner is gone (finalizer not yet run): nobody to show results to
+            return
         cb = self.on_update
         if cb is not None:
             try:
@@ -397,6 +431,10 @@ class MCSession:
         d, t = self.progress()
         return d < t
 
+
+#: Dashboards not yet garbage-collected (shared by every session: ``app.main`` runs afresh per
+#: session, this module does not). ``/stats`` reports the count after a collection.
+LIVE_DASHBOARDS: weakref.WeakSet = weakref.WeakSet()
 
 _SCHEDULER: Scheduler | None = None
 _SCHEDULER_LOCK = threading.Lock()

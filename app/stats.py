@@ -4,6 +4,7 @@ Used by the leak test (sessions opened and closed must leave no jobs or threads 
 handy for operators. Exposes counts only, no scenario data.
 """
 
+import gc
 import json
 import os
 import threading
@@ -14,7 +15,9 @@ from app import scheduler
 
 
 def snapshot() -> dict:
+    gc.collect()  # so that "dashboards" counts only documents still reachable
     s = scheduler.get_scheduler().stats()
+    s["dashboards"] = len(scheduler.LIVE_DASHBOARDS)
     s["threads"] = threading.active_count()
     try:
         import psutil
@@ -24,6 +27,14 @@ def snapshot() -> dict:
         s["children"] = len(proc.children(recursive=True))
     except Exception:
         pass
+    from bokeh.server.contexts import ApplicationContext
+
+    # [app, connections, ms since last disconnect, expiration blocks] of every Bokeh session:
+    # tells a session Bokeh has not discarded yet from one whose cleanup did not run
+    s["bokeh_sessions"] = [
+        [ac.url, ss.connection_count, int(ss.milliseconds_since_last_unsubscribe),
+         ss.expiration_blocked_count]
+        for ac in gc.get_objects() if isinstance(ac, ApplicationContext) for ss in ac.sessions]
     s["sessions_served"] = len(pn.state.session_info.get("sessions", {}))
     return s
 

@@ -73,10 +73,10 @@ def server():
     from linkacq.commands import serve
 
     port = _free_port()
-    args = Namespace(port=port, address="127.0.0.1", allow_websocket_origin=None, dask=None)
     # short unused-session lifetime: closed tabs are destroyed within ~1 s (leak test)
-    cmd = serve.build_command(args) + ["--check-unused-sessions", "250",
-                                       "--unused-session-lifetime", "500"]
+    args = Namespace(port=port, address="127.0.0.1", allow_websocket_origin=None, dask=None,
+                     unused_session_lifetime=500, check_unused_sessions=250)
+    cmd = serve.build_command(args)
     env = serve.environment(args)
     env["LINKACQ_MC"] = os.environ.get("LINKACQ_TEST_MC", "fake")
     env.setdefault("LINKACQ_FAKE_BLOCK_S", "0.01")
@@ -208,33 +208,39 @@ def _stats(page, server):
     return json.loads(txt)
 
 
-@pytest.mark.xfail(strict=False, reason="KNOWN LEAK: some closed sessions keep their (job-less) "
-                   "MC registration; jobs/queue/threads do return to baseline")
+def _settled(probe, server, sessions=0, threads=None, seen=None):
+    """Stats once no MC registration beyond `sessions` and no job is left (else None)."""
+    s = _stats(probe, server)
+    if seen is not None:
+        seen[:] = [s]
+    ok = s["sessions"] <= sessions and s["in_flight"] == 0 and s["queued"] == 0
+    return s if ok and (threads is None or s["threads"] <= threads) else None
+
+
 def test_twenty_sessions_leave_no_jobs_or_threads(server, context):
-    probe = context.new_page()
+    """Closed tabs give back their MC registration, jobs and threads.
+
+    The server runs with --unused-session-lifetime 500 --check-unused-sessions 250 (fixture), so
+    Bokeh destroys a closed tab's session within about a second; the wait below is bounded.
+    """
+    probe = context.new_page()  # the /stats page has no MC registration of its own
     warm = context.new_page()  # the shared pool and its threads start with the first dashboard
     _open(warm, server + "/main")
     warm.close()
-    base = _stats(probe, server)
+    base = wait_until(lambda: _settled(probe, server), timeout=30, interval=0.25)
     for _ in range(20):
         pg = context.new_page()
         _open(pg, server + "/main")
         pg.close()
     seen = []
-
-    def settled():
-        s = _stats(probe, server)
-        seen[:] = [s]
-        # the stats page is itself one (job-less) session
-        # KNOWN ISSUE: now and then one closed session's MC registration (no jobs) outlives its
-        # page; jobs, queue and threads must be back to baseline regardless
-        ok = s["sessions"] <= base["sessions"] + 1 and s["in_flight"] == 0 and s["queued"] == 0
-        return s if ok and s["threads"] <= base["threads"] + 2 else None
     try:
-        end = wait_until(settled, timeout=60, interval=0.5)
+        end = wait_until(lambda: _settled(probe, server, base["sessions"], base["threads"], seen),
+                         timeout=30, interval=0.25)
     except AssertionError:
         raise AssertionError(f"not back to baseline: before {base}, now {seen}") from None
+    assert end["sessions"] == base["sessions"] == 0
     print(f"\nserver RSS {base.get('rss_mb')} MB before, {end.get('rss_mb')} MB after 20 sessions; "
-          f"threads {base['threads']} → {end['threads']}; MC sessions {base['sessions']} → "
-          f"{end['sessions']}")
+          f"threads {base['threads']} → {end['threads']}; MC registrations {base['sessions']} → "
+          f"{end['sessions']}; dashboards not yet collected {base.get('dashboards')} → "
+          f"{end.get('dashboards')}")
     probe.close()
