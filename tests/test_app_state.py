@@ -228,3 +228,71 @@ def test_dashboard_bad_upload_is_a_message(dash):
     assert dash.input_error.visible and "PSD" in dash.input_error.object
     dash.upload.value = b"0.01,100\n0.1,10\n1,1\n"
     assert dash.scenario.psd_shape == "table" and len(dash.scenario.psd_table) == 3
+
+
+# --- linkacq serve: the panel command line ---------------------------------------------------
+def _serve_args(**kw):
+    from argparse import Namespace
+
+    base = dict(port=5006, address="0.0.0.0", allow_websocket_origin=["dash.example.org"],
+                dask=None, basic_auth=None, cookie_secret=None, unused_session_lifetime=None,
+                check_unused_sessions=None)
+    return Namespace(**{**base, **kw})
+
+
+def test_serve_passes_auth_and_session_options_through():
+    from linkacq.commands import serve
+
+    cmd = serve.build_command(_serve_args())
+    assert "--basic-auth" not in cmd and "--cookie-secret" not in cmd
+    cmd = serve.build_command(_serve_args(basic_auth="/run/secrets/users.json",
+                                          cookie_secret="s3cret", unused_session_lifetime=1000,
+                                          check_unused_sessions=500))
+    pairs = dict(zip(cmd, cmd[1:]))
+    assert pairs["--basic-auth"] == "/run/secrets/users.json"
+    assert pairs["--cookie-secret"] == "s3cret"
+    assert pairs["--unused-session-lifetime"] == "1000"
+    assert pairs["--check-unused-sessions"] == "500"
+
+
+def test_serve_cli_accepts_the_flags_the_image_passes():
+    import argparse
+
+    from linkacq.commands import serve
+
+    ap = argparse.ArgumentParser()
+    serve.register(ap.add_subparsers())
+    a = ap.parse_args(["serve", "--address", "0.0.0.0", "--port", "5006",
+                       "--allow-websocket-origin", "localhost:5006", "--basic-auth", "pw",
+                       "--cookie-secret", "c"])
+    assert (a.basic_auth, a.cookie_secret) == ("pw", "c")
+
+
+def test_serve_exit_code_maps_signals_like_a_shell():
+    from linkacq.commands import serve
+
+    assert serve.exit_code(0) == 0 and serve.exit_code(3) == 3
+    assert serve.exit_code(-2) == 130 and serve.exit_code(-15) == 143
+
+
+def test_pool_size_follows_cpu_affinity(monkeypatch):
+    monkeypatch.setattr(scheduler.os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    monkeypatch.setattr(scheduler.os, "cpu_count", lambda: 64)
+    assert scheduler.usable_cpus() == 3
+    assert scheduler.Scheduler().max_workers == 2
+
+
+def test_mc_session_does_not_keep_its_owner_alive(sched):
+    import gc
+
+    class Owner:
+        def cb(self):
+            pass
+
+    o = Owner()
+    s = sched.open_session(o.cb)
+    s.start(_points(Scenario()), trials=1000, seed=1, max_batches=50)
+    del o
+    gc.collect()
+    wait_until(lambda: s.closed and sched.stats()["sessions"] == 0, timeout=5.0)
+    wait_until(lambda: sched.stats()["in_flight"] == 0 and sched.stats()["queued"] == 0)

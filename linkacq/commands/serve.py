@@ -3,7 +3,10 @@
 linkacq itself never imports panel; this command only builds the ``panel serve`` command line.
 Options: ``--port`` (5006), ``--address`` (127.0.0.1), ``--allow-websocket-origin`` (repeatable;
 also from ``LINKACQ_ALLOW_WEBSOCKET_ORIGIN``, comma-separated, for containers), ``--dask ADDR``
-(Monte Carlo on a Dask scheduler; passed to the app as ``LINKACQ_DASK``).  ``/liveness``
+(Monte Carlo on a Dask scheduler; passed to the app as ``LINKACQ_DASK``), ``--basic-auth``
+(a password or a JSON file of users; Panel's login page) and ``--cookie-secret`` (signs the login
+cookie), and ``--unused-session-lifetime`` / ``--check-unused-sessions`` [ms] (how soon a closed
+tab's session — and its Monte Carlo work — is released).  ``/liveness``
 answers 200 when the server is up; ``/stats`` shows the Monte Carlo scheduler's counts.
 """
 
@@ -42,7 +45,20 @@ def build_command(args) -> list[str]:
            "--index", "main"]
     for o in origins(args):
         cmd += ["--allow-websocket-origin", o]
+    if getattr(args, "basic_auth", None):
+        cmd += ["--basic-auth", args.basic_auth]
+    if getattr(args, "cookie_secret", None):
+        cmd += ["--cookie-secret", args.cookie_secret]
+    if getattr(args, "unused_session_lifetime", None) is not None:
+        cmd += ["--unused-session-lifetime", str(args.unused_session_lifetime)]
+    if getattr(args, "check_unused_sessions", None) is not None:
+        cmd += ["--check-unused-sessions", str(args.check_unused_sessions)]
     return cmd
+
+
+def exit_code(rc: int) -> int:
+    """The child's exit status as a shell reports it: killed by signal n → 128 + n."""
+    return 128 - rc if rc < 0 else rc
 
 
 def environment(args) -> dict:
@@ -60,13 +76,14 @@ def _run(args) -> int:
     print("linkacq serve: " + " ".join(cmd), file=sys.stderr, flush=True)
     proc = subprocess.Popen(cmd, env=environment(args))
     try:
-        return proc.wait()
+        return exit_code(proc.wait())
     except KeyboardInterrupt:
         proc.terminate()
         try:
-            return proc.wait(timeout=10)
+            return exit_code(proc.wait(timeout=10))
         except subprocess.TimeoutExpired:
             proc.kill()
+            proc.wait()
             return 130
 
 
@@ -80,4 +97,15 @@ def register(subparsers) -> None:
                         "LINKACQ_ALLOW_WEBSOCKET_ORIGIN (comma-separated)")
     p.add_argument("--dask", metavar="ADDR",
                    help="run Monte Carlo batches on this Dask scheduler (tcp://host:8786)")
+    p.add_argument("--basic-auth", metavar="PASSWORD|FILE",
+                   help="turn on Panel's login page: one password, or a JSON file "
+                        "{\"user\": \"password\", ...} (the image sets it from LINKACQ_BASIC_AUTH)")
+    p.add_argument("--cookie-secret", metavar="SECRET",
+                   help="secret that signs the login cookie; set it whenever --basic-auth is on "
+                        "(the image sets it from LINKACQ_COOKIE_SECRET)")
+    p.add_argument("--unused-session-lifetime", type=int, metavar="MS",
+                   help="how long a closed tab's session lingers before it is destroyed "
+                        "(Bokeh default 15000 ms)")
+    p.add_argument("--check-unused-sessions", type=int, metavar="MS",
+                   help="how often unused sessions are looked for (Bokeh default 17000 ms)")
     p.set_defaults(func=_run)
