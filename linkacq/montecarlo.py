@@ -73,6 +73,8 @@ BLOCK_TRIALS = 1000
 TAIL_SIGMA = 6.0
 #: Bins of the detection-time histogram over [0, t_end].
 HIST_BINS = 100
+#: Memory for the per-trial window-mean covariances of one LIM chunk [bytes].
+LIM_COV_BYTES = 96 * 2**20
 #: Raw detection times are kept only up to this many trials.
 RAW_TIMES_MAX_TRIALS = 100_000
 #: Relative RMS error tolerated when the jitter between two samples is linearly interpolated,
@@ -634,7 +636,12 @@ def _lim_chunk(plan, p0, vel, theta, rng):
     else:
         from . import noise
 
-        means = noise.sample_window_means(plan.spectrum, t_int, flat, rng)
+        # one n×n covariance (and its factor) per trial: bound the working set, since a
+        # short T_int gives hundreds of windows per trial (M2: 90 per passage)
+        n = flat.shape[1]
+        rows = max(1, int(LIM_COV_BYTES // (3 * 8 * n * n)))
+        means = np.concatenate([noise.sample_window_means(plan.spectrum, t_int, flat[i:i + rows], rng)
+                                for i in range(0, b, rows)]) if b else flat
     det = detection.lim_detects(x, means.reshape(starts.shape), plan.lim_radii) & win_ok
     hit = det.reshape(b, -1).any(axis=1)
     t_first = np.where(det, starts + t_int, np.inf).reshape(b, -1).min(axis=1)

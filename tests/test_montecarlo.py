@@ -283,3 +283,17 @@ def test_engine_agrees_with_reference(kw):
     ok, tol = agree(fast.p_fail, fast.inside, ref.p_fail, ref.inside)
     assert ok, (fast.p_fail, ref.p_fail, tol)
     assert 0.015 < ref.p_fail < 0.6  # a gap of 30 µrad between the R_d bands: P_fail ≈ 3-6 %
+
+
+def test_lim_with_hundreds_of_windows_runs_in_bounded_memory(monkeypatch):
+    """M2 with the LIM has 90 windows per passage (~500 window means per trial): the per-trial
+    covariances are processed in row chunks of bounded size (montecarlo.LIM_COV_BYTES), not
+    all at once (40 trials at once would need ~300 MB; a 1000-trial block ~7 GB)."""
+    import resource
+
+    monkeypatch.setattr(mc, "LIM_COV_BYTES", 16 * 2**20)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    res = mc.run(preset("M2", model="lim", dof=1), 40, seed=2, executor="serial")
+    grown_mib = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert res.trials == 40 and 0 <= res.failures <= 40
+    assert grown_mib < 4 * mc.LIM_COV_BYTES / 2**20, grown_mib
