@@ -24,6 +24,7 @@ from linkacq import spectra
 from linkacq.scenario import PRESETS, Choice, Count, Quantity, Scenario, ScenarioError
 
 from app import curves, plots, scheduler
+from app.resources import use_local_resources
 from app.scheduler import LIVE_DASHBOARDS
 from app import state as appstate
 
@@ -550,6 +551,7 @@ class Dashboard(pn.viewable.Viewer):
 
 def create_app() -> pn.viewable.Viewable:
     """A fresh dashboard for the current session (never raises: errors become a notice)."""
+    use_local_resources()
     try:
         return Dashboard().__panel__()
     except Exception as exc:  # keep tracebacks out of the browser

@@ -40,5 +40,8 @@ def snapshot() -> dict:
 
 
 if __name__.startswith("bokeh_app"):
+    from app.resources import use_local_resources
+
+    use_local_resources()
     pn.pane.Str(json.dumps(snapshot(), sort_keys=True), css_classes=["stats"]).servable(
         title="linkacq stats")

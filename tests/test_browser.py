@@ -23,10 +23,9 @@ from argparse import Namespace
 from pathlib import Path
 
 import pytest
+from playwright.sync_api import expect  # a dependency of the test command: missing = failure
 
 pytestmark = pytest.mark.browser
-playwright = pytest.importorskip("playwright.sync_api")
-expect = playwright.expect
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -105,17 +104,19 @@ def server():
             proc.wait()
 
 
-def _offline_cdn(msg) -> bool:
-    """Panel sometimes links its loading-spinner CSS from cdn.holoviz.org; this machine is
-    offline, so that fetch fails. It is cosmetic and not the app's error."""
-    return "ERR_NAME_NOT_RESOLVED" in msg.text and "cdn.holoviz.org" in str(msg.location.get("url"))
+def _external(url: str) -> bool:
+    """A request that leaves the server (a CDN link): the app must work offline / air-gapped."""
+    return not url.startswith(("http://127.0.0.1:", "http://localhost:", "ws://127.0.0.1:",
+                               "ws://localhost:", "data:", "blob:", "about:"))
 
 
 def _open(page, url):
     errors = []
     page.on("console", lambda m: errors.append(f"{m.text} ({m.location.get('url')})")
-            if m.type == "error" and not _offline_cdn(m) else None)
+            if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("request", lambda r: errors.append(f"external request {r.url}")
+            if _external(r.url) else None)
     page.goto(url)
     expect(page.locator(".key-numbers")).to_contain_text("T_rev", timeout=30_000)
     wait_until(lambda: len(page.evaluate(CURVE_SUMS)) >= 4)

@@ -63,6 +63,8 @@ def exit_code(rc: int) -> int:
 
 def environment(args) -> dict:
     env = dict(os.environ)
+    # Bokeh/Panel JS and CSS from the server's own /static, never a CDN (offline, air-gapped)
+    env["BOKEH_RESOURCES"] = "server"
     if getattr(args, "dask", None):
         env["LINKACQ_DASK"] = args.dask
     # the app folder's parent must be importable for `from app import ...` in the served script
