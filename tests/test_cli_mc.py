@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 
@@ -92,3 +93,21 @@ def test_conditional_and_dask_bad_input_one_line_exit_2(args):
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr
+
+
+def test_psd_file_gives_the_same_statistics_as_the_closed_form(tmp_path):
+    """A tabulated BLWGN (two-sided 124 µrad/√Hz up to 0.05 Hz) read with --psd-file gives
+    the LIM P_fail of --psd blwgn within statistics."""
+    csv = tmp_path / "blwgn.csv"
+    f = np.geomspace(1e-5, 0.05, 40)
+    csv.write_text("f_Hz,psd_urad2_per_Hz\n" + "".join(f"{x:.10g},{124.0**2:.10g}\n" for x in f))
+    common = ["--preset", "M1", "--model", "lim", "--trials", "6000", "--seed", "8", "--json",
+              "--sided", "two"]
+    t, c = mc(*common, "--psd-file", str(csv)), mc(*common, "--psd", "blwgn", "--lsd", "124",
+                                                  "--f-cut", "0.05")
+    assert t.returncode == 0 and c.returncode == 0, (t.stderr, c.stderr)
+    table, closed = json.loads(t.stdout), json.loads(c.stdout)
+    n = table["trials"] - table["outside_scan"]
+    p = 0.5 * (table["p_fail"] + closed["p_fail"])
+    assert abs(table["p_fail"] - closed["p_fail"]) <= 4 * np.sqrt(2 * p * (1 - p) / n) + 1e-9
+    assert table["scenario"]["psd_shape"] == "table"

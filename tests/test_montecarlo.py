@@ -297,3 +297,17 @@ def test_lim_with_hundreds_of_windows_runs_in_bounded_memory(monkeypatch):
     grown_mib = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
     assert res.trials == 40 and 0 <= res.failures <= 40
     assert grown_mib < 4 * mc.LIM_COV_BYTES / 2**20, grown_mib
+
+
+@pytest.mark.parametrize("model", ["lim", "nlpm", "hsm"])
+def test_fixed_ecrit_equals_fixed_rd_at_the_equivalent_radius(model):
+    """Fixed E_crit (R_d given at T_ref = 2 s, used at T_int = 1 s) is the fixed-R_d model at
+    the radius R_d(1 s) that collects the same E_crit (Eq. 1): same seed, identical counts."""
+    base = dict(model=model, psd_shape="blwgn", lsd=124.0, f_cut=0.1, sigma_uc=400.0)
+    ecrit = preset("M1", detection_mode="fixed_ecrit", reference_integration_time=2.0, **base)
+    r_eff = analytic.detection_radius_at_fixed_energy(135.0, 135.0, 67.5, 2.0, 1.0)
+    assert r_eff < 135.0  # a shorter window collects less energy at the same distance
+    fixed = preset("M1", detection_radius=r_eff, beam_waist=135.0, **base)
+    a = mc.run(ecrit, 600, seed=4, executor="serial")
+    b = mc.run(fixed, 600, seed=4, executor="serial")
+    assert (a.failures, a.detected, a.outside_scan) == (b.failures, b.detected, b.outside_scan)
