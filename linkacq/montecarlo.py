@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
+import threadpoolctl
 
 from . import detection
 from .scan import Spiral, arc_length, theta_at_arc_length
@@ -693,6 +694,43 @@ def _simulate_inside(plan: _Plan, p0, u, rng):
     return hit, t_det
 
 
+def deterministic_blas(fn):
+    """Run ``fn`` with one BLAS thread.
+
+    LAPACK's blocked factorisations (the Cholesky of window-mean covariances) round
+    differently with different thread counts, so without this a block computed in-process
+    (multi-threaded BLAS) and in a worker (one thread) could differ in the last bits —
+    CONVENTIONS.md wants the same numbers whatever runs them.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        _one_blas_thread(+1)
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            _one_blas_thread(-1)
+
+    return wrapper
+
+
+_BLAS_LOCK = threading.Lock()
+_BLAS_STATE = {"users": 0, "limiter": None}
+
+
+def _one_blas_thread(delta: int) -> None:
+    """Reference-counted process-wide BLAS limit: blocks running concurrently in threads of
+    one process share it, and the first to leave does not lift it under the others."""
+    with _BLAS_LOCK:
+        if delta > 0 and _BLAS_STATE["users"] == 0:
+            _BLAS_STATE["limiter"] = threadpoolctl.threadpool_limits(limits=1, user_api="blas")
+        _BLAS_STATE["users"] += delta
+        if _BLAS_STATE["users"] == 0:
+            _BLAS_STATE["limiter"].restore_original_limits()
+            _BLAS_STATE["limiter"] = None
+
+
+@deterministic_blas
 def simulate_block(scenario, block_index: int, n_trials: int, seed: int) -> BlockCounts:
     """Simulate block ``block_index`` of a run: a pure function of its arguments.
 

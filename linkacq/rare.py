@@ -219,6 +219,11 @@ def _survival(lay: _Layout, r):
     return np.exp(-0.5 * (np.clip(r, 0.0, lay.r_max) / lay.sigma_uc) ** 2)
 
 
+#: Relative variance added to each window mean to make the covariance definite (see
+#: _psd_cholesky): an independent jitter of sqrt(1e-10) = 1e-5 of the RMS.
+REGULARISATION = 1e-10
+
+
 def _factors(lay: _Layout, t_k: np.ndarray, track_ok: np.ndarray) -> np.ndarray:
     """Cholesky factors (A, n, n) of the window-mean covariance, n = K·2J.
 
@@ -240,17 +245,34 @@ def _factors(lay: _Layout, t_k: np.ndarray, track_ok: np.ndarray) -> np.ndarray:
     cov = np.where(cut, 0.0, cov)
     eye = np.eye(k * nw, dtype=bool)
     cov = np.where(cut & eye, 1.0, cov)
-    try:
-        return np.linalg.cholesky(cov)
-    except np.linalg.LinAlgError:
-        out = np.empty_like(cov)
-        for r in range(a):
-            try:
-                out[r] = np.linalg.cholesky(cov[r])
-            except np.linalg.LinAlgError:
-                lam, vec = np.linalg.eigh(cov[r])
-                out[r] = vec * np.sqrt(np.maximum(lam, 0.0))
-        return out
+    return _psd_cholesky(cov)
+
+
+def _psd_cholesky(cov: np.ndarray) -> np.ndarray:
+    """Lower factors L of a stack of (nearly singular) covariance matrices.
+
+    The window means of neighbouring windows are so strongly correlated that the covariance
+    is singular to rounding (smallest eigenvalue ~ ±1e-15 of the largest), so an exact
+    Cholesky does not exist.  A variance of ``REGULARISATION`` × the largest variance is
+    added to every window mean — an independent extra jitter of 1e-5 of the RMS, far below
+    any physical scale — and the now definite matrix is factorised by plain numpy column
+    sweeps, not LAPACK: LAPACK's blocked, threaded kernels round differently with the BLAS
+    thread count and the calling thread (a Dask worker computes in a thread), which changed
+    the estimate between executors.  Returns L with L Lᵀ = cov + εI.
+    """
+    work = np.array(cov, dtype=float, copy=True)
+    a, n, _ = work.shape
+    diag = np.arange(n)
+    eps = REGULARISATION * np.max(work[:, diag, diag], axis=1)
+    work[:, diag, diag] += eps[:, None]
+    low = np.zeros_like(work)
+    for j in range(n):
+        piv = np.sqrt(np.maximum(work[:, j, j], eps))
+        col = work[:, j:, j] / piv[:, None]
+        low[:, j:, j] = col
+        tail = col[:, 1:]
+        work[:, j + 1:, j + 1:] -= tail[:, :, None] * tail[:, None, :]
+    return low
 
 
 def _conditional_fail(lay: _Layout, rho: np.ndarray, means: np.ndarray, win_ok: np.ndarray):
@@ -276,6 +298,7 @@ def _conditional_fail(lay: _Layout, rho: np.ndarray, means: np.ndarray, win_ok: 
     return np.maximum(gaps + np.maximum(tail, 0.0), 0.0) / (1.0 - s_max)
 
 
+@montecarlo.deterministic_blas
 def simulate_block(scenario, block_index: int, n_trials: int, seed: int,
                    draws_per_angle: int = DRAWS_PER_ANGLE) -> RareBlock:
     """Block ``block_index`` of a conditional run: a pure function of its arguments."""
@@ -299,7 +322,8 @@ def simulate_block(scenario, block_index: int, n_trials: int, seed: int,
     else:
         fac = _factors(lay, t_k, track_ok)  # (A, n, n)
         z = rng.standard_normal((n_ang, nvar, m))
-        means = np.matmul(fac, z).transpose(0, 2, 1).reshape(n_ang, m, lay.n_tracks, -1)
+        # einsum's own loops, not BLAS: the same bits in any thread (see _psd_cholesky)
+        means = np.einsum("aij,ajm->ami", fac, z).reshape(n_ang, m, lay.n_tracks, -1)
     rho = lay.spiral.a * theta
     y = _conditional_fail(lay, np.repeat(rho, m, axis=0),
                           means.reshape(n_ang * m, lay.n_tracks, -1),
