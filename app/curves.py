@@ -211,7 +211,7 @@ def fcut_data(sc: Scenario) -> ViewData:
         vd.note = (f"The jitter spectrum '{sc.psd_shape}' has no cut-off/roll-off frequency to "
                    "sweep; choose BLWGN, Lorentzian or power law.")
         vd.curves["analytic (σ up to f_crit)"] = (f, np.full_like(f, np.nan))
-        vd.curves["uncorrelated windows (asymptote)"] = (f, np.full_like(f, np.nan))
+        vd.curves["uncorrelated windows (approx., σ ≤ 3 R_d)"] = (f, np.full_like(f, np.nan))
         return vd
     vd.x_label = {"f_cut": "cut-off frequency f_cut [Hz]", "f_rolloff": "roll-off frequency f_r [Hz]",
                   "f_high": "upper corner f_high [Hz]"}[name]
@@ -227,13 +227,18 @@ def fcut_data(sc: Scenario) -> ViewData:
     if valid.any():
         asym[valid] = window_asymptote(sig_full[valid], radii, sc.track_pitch + sc.drift_per_rev,
                                        n_auto)
-    vd.curves["uncorrelated windows (asymptote)"] = (f, asym)
+    vd.curves["uncorrelated windows (approx., σ ≤ 3 R_d)"] = (f, asym)
     x_op = getattr(sc, name)
     vd.points["operating point"] = (x_op, operating_point(sc)[1])
     vd.extra["parameter"] = name
+    method = ("adaptive analytic.p_fail" if radii.size <= EXACT_WINDOWS_MAX else
+              f"APPROXIMATE: fixed {201}-point Simpson grid in x_t, 48 σ-nodes interpolated in log P, "
+              "display accuracy ~1e-3")
     vd.note = (f"Fixed LSD {base.lsd:.4g} µrad/√Hz ({sc.sided}-sided). Analytic: σ integrated up "
-               "to f_crit (worst case); asymptote: all windows of a passage independent, "
-               f"{radii.size} windows with R_d(n) per Eq. 2.")
+               "to f_crit (worst case); dashed: uncorrelated-window asymptote, all windows of a "
+               f"passage independent, {radii.size} windows with R_d(n) per Eq. 2 ({method}); "
+               "drawn only up to full-band RMS = 3 R_d (beyond ≈ 2 R_d the window picture no "
+               "longer holds, Sec. 4.2).")
     return vd
 
 

@@ -19,11 +19,11 @@ from .curves import P_FLOOR, ViewData
 COLORS = {
     "2 tracks": "#EE6677", "N tracks": "#4477AA", "drift + (beam outward)": "#228833",
     "drift − (beam inward)": "#CCBB44",
-    "analytic (σ up to f_crit)": "#4477AA", "uncorrelated windows (asymptote)": "#EE6677",
+    "analytic (σ up to f_crit)": "#4477AA", "uncorrelated windows (approx., σ ≤ 3 R_d)": "#EE6677",
     "uncorrelated limit (Eq. 6)": "#4477AA", "correlated tracks (approximation)": "#EE6677",
     "nominal spiral": "#BBBBBB", "jittered beam": "#4477AA", "PSD S₁(f)": "#4477AA",
 }
-DASHED = {"drift + (beam outward)", "drift − (beam inward)", "uncorrelated windows (asymptote)",
+DASHED = {"drift + (beam outward)", "drift − (beam inward)", "uncorrelated windows (approx., σ ≤ 3 R_d)",
           "correlated tracks (approximation)"}
 X_DIMS = {"rms": "sigma", "fcut": "f", "gamma": "gamma"}
 MC_COLOR = "#000000"
