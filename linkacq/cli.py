@@ -22,7 +22,7 @@ import param
 
 from .scenario import Choice, Count, Quantity, Scenario, ScenarioError, parameter_names
 
-__all__ = ["CLIError", "add_scenario_arguments", "emit", "main", "scenario_from_args"]
+__all__ = ["CLIError", "add_scenario_arguments", "emit", "int_arg", "main", "scenario_from_args"]
 
 #: Sub-command modules, in the order they appear in ``linkacq --help``.
 COMMAND_MODULES = ["analytic", "mc", "sweep", "figures", "serve"]
@@ -35,6 +35,21 @@ class CLIError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage dump
         raise CLIError(f"{self.prog}: {message}")
+
+
+def int_arg(name: str, minimum: int = 0):
+    """An argparse type: an integer >= ``minimum``, refused with a message naming the flag."""
+
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} = {text!r} is not an integer") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"{name} = {v} is out of range: must be >= {minimum}")
+        return v
+
+    return parse
 
 
 def _float_or_none(text: str):

@@ -21,24 +21,12 @@ import subprocess
 import sys
 import time
 
-from ..cli import CLIError
+from ..cli import CLIError, int_arg
 
 __all__ = ["register"]
 
 #: Seconds the PNG rendering subprocess may take.
 RENDER_TIMEOUT_S = 600
-
-
-def _nonneg_int(name):
-    def parse(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} = {text!r} is not an integer") from None
-        if v < 0:
-            raise argparse.ArgumentTypeError(f"{name} = {v} is out of range: must be >= 0")
-        return v
-    return parse
 
 
 def _figure_list(text):
@@ -61,11 +49,11 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--quick", action="store_true",
                    help="few points and 2000 trials per Monte Carlo point (CI; a few minutes)")
-    p.add_argument("--seed", type=_nonneg_int("seed"), default=0,
+    p.add_argument("--seed", type=int_arg("seed", 0), default=0,
                    help="non-negative integer run seed (default 0)")
-    p.add_argument("--trials", type=_nonneg_int("trials"), default=0,
+    p.add_argument("--trials", type=int_arg("trials", 0), default=0,
                    help="trials per Monte Carlo point (default 60000, quick 2000)")
-    p.add_argument("--workers", type=_nonneg_int("workers"), default=0,
+    p.add_argument("--workers", type=int_arg("workers", 0), default=0,
                    help="local worker processes (default: all CPU cores)")
     p.add_argument("--executor", metavar="SPEC", default=None,
                    help="where the Monte Carlo runs: 'process' (default, local pool), "

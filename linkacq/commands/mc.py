@@ -17,31 +17,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..cli import CLIError, add_scenario_arguments, emit, scenario_from_args
+from ..cli import CLIError, add_scenario_arguments, emit, int_arg, scenario_from_args
 
 __all__ = ["register"]
-
-
-def _positive_int(name):
-    def parse(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} = {text!r} is not an integer") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name} = {v} is out of range: must be >= 1")
-        return v
-    return parse
-
-
-def _seed(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed = {text!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"seed = {v} is out of range: must be >= 0")
-    return v
 
 
 def register(sub) -> None:
@@ -49,11 +27,11 @@ def register(sub) -> None:
                        description=__doc__.split("\n\n")[0])
     add_scenario_arguments(p)
     g = p.add_argument_group("Monte Carlo")
-    g.add_argument("--trials", type=_positive_int("trials"), default=20000,
+    g.add_argument("--trials", type=int_arg("trials", 1), default=20000,
                    help="number of trials (default 20000)")
-    g.add_argument("--seed", type=_seed, default=0,
+    g.add_argument("--seed", type=int_arg("seed", 0), default=0,
                    help="non-negative integer seed (default 0: runs are always reproducible)")
-    g.add_argument("--workers", type=_positive_int("workers"), default=None,
+    g.add_argument("--workers", type=int_arg("workers", 1), default=None,
                    help="worker processes (default: all CPU cores)")
     g.add_argument("--executor", choices=["process", "serial"], default="process",
                    help="process pool (default) or this process only")

@@ -23,21 +23,9 @@ import os
 import sys
 import time
 
-from ..cli import CLIError, _jsonable, add_scenario_arguments, scenario_from_args
+from ..cli import CLIError, _jsonable, add_scenario_arguments, int_arg, scenario_from_args
 
 __all__ = ["register"]
-
-
-def _count(name, minimum):
-    def parse(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} = {text!r} is not an integer") from None
-        if v < minimum:
-            raise argparse.ArgumentTypeError(f"{name} = {v} is out of range: must be >= {minimum}")
-        return v
-    return parse
 
 
 def _number(flag, text):
@@ -104,16 +92,16 @@ def register(sub) -> None:
         g.add_argument(f"--logspace{suffix}", metavar="A:B:N", default=None,
                        help=f"N geometrically spaced values of the {which} parameter from A to B")
     m = p.add_argument_group("Monte Carlo")
-    m.add_argument("--trials", type=_count("trials", 0), default=20000,
+    m.add_argument("--trials", type=int_arg("trials", 0), default=20000,
                    help="trials per point (default 20000; 0 = analytic columns only)")
-    m.add_argument("--seed", type=_count("seed", 0), default=0,
+    m.add_argument("--seed", type=int_arg("seed", 0), default=0,
                    help="non-negative integer sweep seed (default 0)")
     m.add_argument("--executor", choices=["process", "serial"], default=None,
                    help="local process pool (default) or this process only")
     m.add_argument("--dask", metavar="ADDR", default=None,
                    help="run on Dask: 'local' (a LocalCluster of --workers processes) or the "
                         "scheduler address tcp://host:port of an existing cluster")
-    m.add_argument("--workers", type=_count("workers", 1), default=None,
+    m.add_argument("--workers", type=int_arg("workers", 1), default=None,
                    help="local worker processes (default: all CPU cores)")
     m.add_argument("--progress", action="store_true",
                    help="progress bar on stderr even when it is not a terminal")
