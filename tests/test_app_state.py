@@ -296,3 +296,11 @@ def test_mc_session_does_not_keep_its_owner_alive(sched):
     gc.collect()
     wait_until(lambda: s.closed and sched.stats()["sessions"] == 0, timeout=5.0)
     wait_until(lambda: sched.stats()["in_flight"] == 0 and sched.stats()["queued"] == 0)
+
+
+def test_window_asymptote_says_it_is_approximate_and_where_it_stops():
+    vd = curves.fcut_data(preset("M2"))  # 90 windows: the fixed-grid approximation
+    name = next(k for k in vd.curves if k.startswith("uncorrelated windows"))
+    assert "approx" in name and "3 R_d" in name
+    assert "APPROXIMATE" in vd.note and "3 R_d" in vd.note
+    assert "APPROXIMATE" not in curves.fcut_data(preset("M1")).note  # 4 windows: adaptive
