@@ -3,7 +3,9 @@
 The app runs as ``python -m panel serve`` with the command line ``linkacq serve`` builds, in a
 subprocess killed by PID at teardown. Monte Carlo uses the fake run (``LINKACQ_MC=fake``:
 deterministic, cancellable, fast) unless ``LINKACQ_TEST_MC`` names another run function, so
-these tests exercise the dashboard's scheduling and display, not the MC physics.
+these tests exercise the dashboard's scheduling and display, not the MC physics — except
+``test_mc_points_appear_and_grow``, which runs on a second server with the real engine
+(``linkacq.montecarlo:run``; ``LINKACQ_TEST_REAL_MC`` overrides it).
 Every wait is on a condition, never a fixed sleep.
 """
 
@@ -69,6 +71,16 @@ def wait_until(cond, timeout=20.0, interval=0.05):
 
 @pytest.fixture(scope="module")
 def server():
+    yield from _serve(os.environ.get("LINKACQ_TEST_MC", "fake"))
+
+
+@pytest.fixture(scope="module")
+def real_server():
+    """The dashboard with the real Monte Carlo engine (linkacq.montecarlo:run)."""
+    yield from _serve(os.environ.get("LINKACQ_TEST_REAL_MC", "linkacq.montecarlo:run"))
+
+
+def _serve(mc: str):
     from linkacq.commands import serve
 
     port = _free_port()
@@ -77,7 +89,7 @@ def server():
                      unused_session_lifetime=500, check_unused_sessions=250)
     cmd = serve.build_command(args)
     env = serve.environment(args)
-    env["LINKACQ_MC"] = os.environ.get("LINKACQ_TEST_MC", "fake")
+    env["LINKACQ_MC"] = mc
     env.setdefault("LINKACQ_FAKE_BLOCK_S", "0.01")
     log = open(ROOT / ".pytest_cache" / f"serve-{port}.log", "w") if (ROOT / ".pytest_cache").is_dir() \
         else subprocess.DEVNULL
@@ -151,10 +163,12 @@ def test_slider_changes_curves_and_url_restores_state(server, page, context):
     other.close()
 
 
-def test_mc_points_appear_and_grow(server, page):
+def test_mc_points_appear_and_grow(real_server, page):
+    """The real engine (not the fake): its points reach the plot and refine batch by batch."""
+    server = real_server
     _open(page, server + "/main?seed=11")
-    n1 = wait_until(lambda: page.evaluate(MC_TRIALS))
-    wait_until(lambda: page.evaluate(MC_TRIALS) > n1)
+    n1 = wait_until(lambda: page.evaluate(MC_TRIALS), timeout=60)
+    wait_until(lambda: page.evaluate(MC_TRIALS) > n1, timeout=60)
     assert page.evaluate(MC_COUNT) >= 1
     expect(page.locator(".mc-progress")).to_contain_text("trials")
 
