@@ -730,6 +730,31 @@ def _one_blas_thread(delta: int) -> None:
             _BLAS_STATE["limiter"] = None
 
 
+def resolve_executor(executor, workers, n_blocks: int):
+    """The executor for a run of ``n_blocks`` blocks, and whether the run owns (closes) it.
+
+    ``executor`` is "serial", "process" (a local pool of ``workers``, serial when one worker
+    or one block suffices), an object with ``imap`` (used as is) or with ``submit``
+    (a concurrent.futures executor or a Dask client).
+    """
+    if isinstance(executor, str):
+        if executor == "serial":
+            return SerialExecutor(), False
+        if executor == "process":
+            n_work = _check_workers(workers)
+            if n_work == 1 or n_blocks == 1:
+                return SerialExecutor(), True
+            return ProcessExecutor(min(n_work, n_blocks)), True
+        raise ValueError(f"executor = {executor!r} is not allowed: choose 'process', "
+                         "'serial' or an executor object")
+    if hasattr(executor, "imap"):
+        return executor, False
+    if hasattr(executor, "submit"):
+        return FuturesExecutor(executor, window=2 * _check_workers(workers)), False
+    raise ValueError(f"executor = {executor!r} is not allowed: choose 'process', 'serial' "
+                     "or an object with imap() or submit()")
+
+
 @deterministic_blas
 def simulate_block(scenario, block_index: int, n_trials: int, seed: int) -> BlockCounts:
     """Simulate block ``block_index`` of a run: a pure function of its arguments.
@@ -931,27 +956,7 @@ def run(scenario, trials: int, seed: int = 0, *, executor="process", workers=Non
                       detection_times=np.zeros(0) if keep_times else None)
     n_blocks = -(-trials // BLOCK_TRIALS)
 
-    owned = False
-    if isinstance(executor, str):
-        if executor == "serial":
-            ex = SerialExecutor()
-        elif executor == "process":
-            n_work = _check_workers(workers)
-            if n_work == 1 or n_blocks == 1:
-                ex = SerialExecutor()
-            else:
-                ex = ProcessExecutor(min(n_work, n_blocks))
-            owned = True
-        else:
-            raise ValueError(f"executor = {executor!r} is not allowed: choose 'process', "
-                             "'serial' or an executor object")
-    elif hasattr(executor, "imap"):
-        ex = executor
-    elif hasattr(executor, "submit"):
-        ex = FuturesExecutor(executor, window=2 * _check_workers(workers))
-    else:
-        raise ValueError(f"executor = {executor!r} is not allowed: choose 'process', 'serial' "
-                         "or an object with imap() or submit()")
+    ex, owned = resolve_executor(executor, workers, n_blocks)
 
     def tasks():
         for b in range(n_blocks):

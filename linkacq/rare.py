@@ -392,25 +392,7 @@ def conditional_lim(scenario, trials: int, seed: int = 0, *, executor=None, work
     n_blocks = -(-trials // montecarlo.BLOCK_TRIALS)
     if executor is None:
         executor = "process"
-    owned = False
-    if isinstance(executor, str):
-        if executor == "serial":
-            ex = montecarlo.SerialExecutor()
-        elif executor == "process":
-            n_work = montecarlo._check_workers(workers)
-            ex = (montecarlo.SerialExecutor() if n_work == 1 or n_blocks == 1
-                  else montecarlo.ProcessExecutor(min(n_work, n_blocks)))
-            owned = True
-        else:
-            raise ValueError(f"executor = {executor!r} is not allowed: choose 'process', "
-                             "'serial' or an executor object")
-    elif hasattr(executor, "imap"):
-        ex = executor
-    elif hasattr(executor, "submit"):
-        ex = montecarlo.FuturesExecutor(executor, window=2 * montecarlo._check_workers(workers))
-    else:
-        raise ValueError(f"executor = {executor!r} is not allowed: choose 'process', 'serial' "
-                         "or an object with imap() or submit()")
+    ex, owned = montecarlo.resolve_executor(executor, workers, n_blocks)
 
     def tasks():
         for b in range(n_blocks):
