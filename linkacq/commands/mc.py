@@ -74,21 +74,26 @@ def _make_executor(args):
     return ex, ex
 
 
+def _execute(args, estimate, scenario):
+    """Run ``estimate`` (montecarlo.run or rare.conditional_lim) on the chosen executor."""
+    executor, owned = _make_executor(args)
+    try:
+        return estimate(scenario, args.trials, args.seed, executor=executor,
+                        workers=args.workers, progress=_bar if args.progress else None)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    finally:
+        if owned is not None:
+            owned.close()
+
+
 def _run(args) -> int:
     scenario = scenario_from_args(args)
     if args.estimator == "conditional":
         return _run_conditional(args, scenario)
     from .. import montecarlo
 
-    executor, owned = _make_executor(args)
-    try:
-        res = montecarlo.run(scenario, args.trials, args.seed, executor=executor,
-                             workers=args.workers, progress=_bar if args.progress else None)
-    except ValueError as exc:
-        raise CLIError(str(exc)) from None
-    finally:
-        if owned is not None:
-            owned.close()
+    res = _execute(args, montecarlo.run, scenario)
     d = res.to_dict()
     out = {"estimator": "plain"}
     out.update({k: d[k] for k in ("trials", "failures", "p_fail", "ci95", "outside_scan",
@@ -118,16 +123,7 @@ def _run_conditional(args, scenario) -> int:
         rare.check_supported(scenario)
     except ValueError as exc:
         raise CLIError(f"--estimator conditional: {exc}") from None
-    executor, owned = _make_executor(args)
-    try:
-        res = rare.conditional_lim(scenario, args.trials, args.seed, executor=executor,
-                                   workers=args.workers,
-                                   progress=_bar if args.progress else None)
-    except ValueError as exc:
-        raise CLIError(str(exc)) from None
-    finally:
-        if owned is not None:
-            owned.close()
+    res = _execute(args, rare.conditional_lim, scenario)
     d = res.to_dict()
     out = {k: d[k] for k in ("estimator", "trials", "p_fail", "ci95", "std_error",
                              "rel_half_width", "variance_reduction", "groups", "draws_per_angle",
