@@ -37,6 +37,8 @@ from typing import Callable
 
 import numpy as np
 
+from linkacq.montecarlo import wilson_interval
+
 DEFAULT_RUN = "linkacq.montecarlo:run"
 N_SLOTS = 4096
 #: Trials of the first batch of every point (one MC block): first points appear quickly.
@@ -104,17 +106,9 @@ def batch_seed(seed: int, spec_json: str, batch: int) -> int:
     return int((int(a) << 31) ^ int(b))
 
 
-def wilson(failures: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial proportion."""
-    if trials <= 0:
-        return 0.0, 1.0
-    p = failures / trials
-    den = 1.0 + z * z / trials
-    c = (p + z * z / (2 * trials)) / den
-    h = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / den
-    lo = 0.0 if failures == 0 else max(0.0, c - h)
-    hi = 1.0 if failures == trials else min(1.0, c + h)
-    return lo, hi
+def wilson(failures: int, trials: int) -> tuple[float, float]:
+    """95 % Wilson interval of the MC P_fail; (0, 1) before any trial has run."""
+    return (0.0, 1.0) if trials <= 0 else wilson_interval(failures, trials)
 
 
 @dataclass

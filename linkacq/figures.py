@@ -42,6 +42,7 @@ import numpy as np
 from scipy import signal, special
 
 from . import analytic, spectra
+from .montecarlo import wilson_interval
 from .scenario import Scenario, preset
 
 __all__ = [
@@ -440,14 +441,7 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _wilson(k, n, z=1.959963984540054):
-    if n <= 0:
-        return (math.nan, math.nan)
-    p = k / n
-    den = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / den
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, c - h), min(1.0, c + h))
+_wilson = wilson_interval  # one Wilson interval for the whole project
 
 
 def _pool(d: dict, mask=None) -> tuple[float, float, float, int]:
