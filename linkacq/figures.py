@@ -227,14 +227,59 @@ class Config:
         return np.random.default_rng(np.random.SeedSequence([int(self.seed), zlib.crc32(key.encode())]))
 
 
-class MCRunner:
-    """Runs (and caches, per scenario) Monte Carlo points with derived seeds."""
+#: Results of finished points, one JSON object a line, kept in the output directory so that an
+#: interrupted (or figure-by-figure) full run resumes where it stopped.
+POINTS_FILE = "points.jsonl"
 
-    def __init__(self, cfg: Config):
+
+class PointStore:
+    """Append-only record of finished Monte Carlo points and exact-LIM values of a run.
+
+    A record is keyed by everything that determines its numbers: the scenario spec, the trial
+    count, the run seed and :data:`linkacq.montecarlo.STREAM_VERSION` (the engine's random-
+    stream layout) — so a resumed run gives the numbers a fresh one would.  Points that failed
+    are not recorded (they are retried).  ``path=None``: in memory only.
+    """
+
+    def __init__(self, path: str | None = None):
+        self.path = path
+        self.records: dict[str, dict] = {}
+        self.loaded = 0
+        if path and os.path.exists(path):
+            with open(path, encoding="utf-8") as fh:
+                for line in fh:
+                    try:
+                        rec = json.loads(line)
+                        self.records[rec["key"]] = rec["value"]
+                    except (ValueError, KeyError, TypeError):
+                        continue  # a line cut by an interruption: recomputed
+            self.loaded = len(self.records)
+
+    def get(self, key: str):
+        return self.records.get(key)
+
+    def put(self, key: str, value: dict) -> None:
+        self.records[key] = value
+        if self.path:
+            with open(self.path, "a", encoding="utf-8") as fh:
+                fh.write(json.dumps({"key": key, "value": value}, default=float) + "\n")
+
+
+class MCRunner:
+    """Runs (and caches, per scenario) Monte Carlo points with derived seeds.
+
+    ``store``: a :class:`PointStore`; points found there are reused (``resumed`` counts them,
+    ``elapsed_total_s`` adds the compute time they took when they were made).
+    """
+
+    def __init__(self, cfg: Config, store: PointStore | None = None):
         self.cfg = cfg
+        self.store = store or PointStore()
         self.cache: dict[str, dict] = {}
         self.errors: list[str] = []
         self.elapsed_s = 0.0
+        self.elapsed_total_s = 0.0
+        self.resumed = 0
         self.total_trials = 0
         self.exact_s = 0.0  # seconds spent in the exact correlated-window LIM
         self._executor = None
@@ -269,6 +314,14 @@ class MCRunner:
             return self.cache[key]
         seed = int(np.random.SeedSequence([int(self.cfg.seed), zlib.crc32(spec.encode())])
                    .generate_state(1)[0])
+        store_key = f"mc|{montecarlo.STREAM_VERSION}|{self.cfg.seed}|{key}"
+        stored = self.store.get(store_key)
+        if stored is not None:
+            self.resumed += 1
+            self.elapsed_total_s += stored["elapsed_s"]
+            self.total_trials += stored["trials"]
+            self.cache[key] = stored
+            return stored
         t0 = time.perf_counter()
         try:
             r = montecarlo.run(sc, trials, seed, executor=self._exec(), workers=self.cfg.workers)
@@ -282,8 +335,11 @@ class MCRunner:
                        error=msg)
         out["elapsed_s"] = time.perf_counter() - t0
         self.elapsed_s += out["elapsed_s"]
+        self.elapsed_total_s += out["elapsed_s"]
         self.total_trials += out["trials"]
         self.cache[key] = out
+        if not out["error"]:
+            self.store.put(store_key, out)
         if self.cfg.progress:
             self.cfg.progress(f"MC {sc.model} dof={sc.dof} T={sc.integration_time:g} "
                               f"-> P={out['p']:.4g} ({out['trials']} trials, "
@@ -369,6 +425,10 @@ def _exact_lim(sc: Scenario, mc: "MCRunner") -> float:
     n_w = analytic.n_windows_in_passage(sc.detection_radius, sc.scan_speed, sc.integration_time)
     if n_w > _EXACT_FAST_WINDOWS:
         kw = dict(nodes=6, abseps=1e-5)
+    store_key = f"exact-lim|{json.dumps(sc.to_spec(), sort_keys=True)}|{json.dumps(kw, sort_keys=True)}"
+    stored = mc.store.get(store_key)
+    if stored is not None:  # deterministic: reused as it is
+        return float(stored["p"])
     try:
         p = float(correlated.lim_p_fail(sc.spectrum(), sc.detection_radius, sc.track_pitch,
                                         sc.waist, sc.scan_speed, sc.integration_time,
@@ -378,6 +438,8 @@ def _exact_lim(sc: Scenario, mc: "MCRunner") -> float:
                          f"{type(exc).__name__}: {exc}")
         p = math.nan
     mc.exact_s += time.perf_counter() - t0
+    if math.isfinite(p):
+        mc.store.put(store_key, {"p": p, "elapsed_s": time.perf_counter() - t0})
     if mc.cfg.progress:
         mc.cfg.progress(f"exact LIM T={sc.integration_time:g} ({n_w} windows) -> P={p:.4g} "
                         f"({time.perf_counter() - t0:.1f} s)")
@@ -1546,6 +1608,10 @@ def write_report(out_dir, tables: dict[int, Table], claims: dict[int, list[Claim
              f" ({meta['workers']} workers, {meta['cpu_count']} CPUs on {meta['machine']}, "
              f"executor {meta.get('executor', 'process')}), exact correlated-window LIM "
              f"{meta.get('exact_s', 0.0):.1f} s",
+             *([f"- resumed: {meta['mc_resumed']} of the {meta['mc_points']} Monte Carlo points "
+                f"came from `{POINTS_FILE}` of earlier runs; the Monte Carlo of all points took "
+                f"{meta['mc_elapsed_total_s']:.1f} s of wall time when they were made"]
+              if meta.get("mc_resumed") else []),
              f"- rendering: {meta.get('render', 'not run')}", ""]
     if meta["quick"]:
         lines += ["> **Quick mode**: few points and trials. Verdicts that the 95 % intervals "
@@ -1599,13 +1665,20 @@ def write_report(out_dir, tables: dict[int, Table], claims: dict[int, list[Claim
     return text
 
 
-def run_all(out_dir, cfg: Config, figures: Iterable[int] | None = None) -> dict:
+def run_all(out_dir, cfg: Config, figures: Iterable[int] | None = None, *,
+            resume: bool = True) -> dict:
     """Build every figure's CSV, evaluate claims and numbers; return the run's metadata.
 
     The report itself is written by :func:`finish` (after the PNGs are rendered), from the CSVs.
+    Finished points are appended to ``out_dir/points.jsonl``; with ``resume`` (default) the
+    points already there are reused, so a long run can be stopped and restarted (or built a few
+    figures at a time) without losing work; ``resume=False`` starts that file afresh.
     """
     os.makedirs(out_dir, exist_ok=True)
-    mc = MCRunner(cfg)
+    path = os.path.join(out_dir, POINTS_FILE)
+    if not resume and os.path.exists(path):
+        os.remove(path)
+    mc = MCRunner(cfg, PointStore(path))
     t0 = time.perf_counter()
     fig_s, fig_mc = {}, {}
     try:
@@ -1622,6 +1695,7 @@ def run_all(out_dir, cfg: Config, figures: Iterable[int] | None = None) -> dict:
         mc.close()
     meta = dict(quick=cfg.quick, seed=cfg.seed, trials_per_point=cfg.n_trials,
                 mc_points=len(mc.cache), mc_trials=mc.total_trials, mc_elapsed_s=mc.elapsed_s,
+                mc_resumed=mc.resumed, mc_elapsed_total_s=mc.elapsed_total_s,
                 mc_errors=mc.errors, exact_s=mc.exact_s, executor=str(cfg.executor),
                 build_s=time.perf_counter() - t0, figure_s=fig_s,
                 figure_mc=fig_mc, workers=cfg.workers or os.cpu_count() or 1,

@@ -60,6 +60,7 @@ __all__ = [
     "FuturesExecutor",
     "MCResult",
     "ProcessExecutor",
+    "STREAM_VERSION",
     "SerialExecutor",
     "run",
     "simulate_block",
@@ -69,6 +70,10 @@ __all__ = [
 #: Trials per block: the unit of seeding and of work shipped to a worker (part of the
 #: reproducibility contract: changing it changes the random streams).
 BLOCK_TRIALS = 1000
+#: Version of the layout of the random streams (what a seed's numbers are): bumped whenever a
+#: change of the engine gives other counts for the same (scenario, trials, seed), so that
+#: stored results (``linkacq figures`` resumes from them) are never mixed across layouts.
+STREAM_VERSION = 1
 #: Jitter excursions beyond TAIL_SIGMA per-axis RMS are neglected when selecting tracks and
 #: time blocks; the neglected probability is at most about K · 2Φ(−z) per trial.
 TAIL_SIGMA = 6.0

@@ -340,3 +340,23 @@ def test_fig11_on_a_dask_local_cluster_gives_the_serial_counts():
     for c in ("panel", "series", "x", "trials", "failures"):
         assert dask.cols[c] == serial.cols[c], c
     assert sum(serial.cols["trials"]) > 0
+
+
+@pytest.mark.timeout(300)
+def test_resumed_run_reuses_recorded_points_and_gives_the_same_numbers(tmp_path):
+    cfg = F.Config(quick=True, seed=5, trials=200, executor="serial")
+    first = F.run_all(tmp_path, cfg, [11])
+    csv1 = (tmp_path / "fig11.csv").read_text()
+    lines = (tmp_path / F.POINTS_FILE).read_text().splitlines()
+    assert first["mc_resumed"] == 0 and len(lines) == first["mc_points"] > 0
+    # an interruption may leave a cut last line: that point alone is recomputed
+    (tmp_path / F.POINTS_FILE).write_text("\n".join(lines[:-1] + [lines[-1][:25]]) + "\n")
+    again = F.run_all(tmp_path, cfg, [11])
+    assert (tmp_path / "fig11.csv").read_text() == csv1
+    assert again["mc_resumed"] == first["mc_points"] - 1
+    assert again["mc_elapsed_total_s"] >= again["mc_elapsed_s"]
+    # another seed is another run: nothing reused; --no-resume recomputes everything
+    assert F.run_all(tmp_path, F.Config(quick=True, seed=6, trials=200, executor="serial"),
+                     [11])["mc_resumed"] == 0
+    fresh = F.run_all(tmp_path, cfg, [11], resume=False)
+    assert fresh["mc_resumed"] == 0 and (tmp_path / "fig11.csv").read_text() == csv1

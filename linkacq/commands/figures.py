@@ -47,12 +47,16 @@ def register(sub) -> None:
     p = sub.add_parser("figures", help="reproduce the paper's figures, numbers and claims",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    from ..figures import DEFAULT_TRIALS, POINTS_FILE, QUICK_TRIALS
+
     p.add_argument("--quick", action="store_true",
-                   help="few points and 2000 trials per Monte Carlo point (CI; a few minutes)")
+                   help=f"few points and {QUICK_TRIALS} trials per Monte Carlo point (CI; a few "
+                        "minutes)")
     p.add_argument("--seed", type=int_arg("seed", 0), default=0,
                    help="non-negative integer run seed (default 0)")
     p.add_argument("--trials", type=int_arg("trials", 0), default=0,
-                   help="trials per Monte Carlo point (default 60000, quick 2000)")
+                   help=f"trials per Monte Carlo point (default {DEFAULT_TRIALS}, quick "
+                        f"{QUICK_TRIALS})")
     p.add_argument("--workers", type=int_arg("workers", 0), default=0,
                    help="local worker processes (default: all CPU cores)")
     p.add_argument("--executor", metavar="SPEC", default=None,
@@ -65,6 +69,9 @@ def register(sub) -> None:
     p.add_argument("--figures", type=_figure_list, default=None, metavar="LIST",
                    help="only these figures, e.g. 1,2,8 (default all)")
     p.add_argument("--no-render", action="store_true", help="skip the PNG rendering")
+    p.add_argument("--no-resume", action="store_true",
+                   help=f"recompute every point (default: reuse the finished points recorded in "
+                        f"DIR/{POINTS_FILE} by an earlier run with the same seed and trials)")
     p.set_defaults(func=_run)
 
 
@@ -136,7 +143,7 @@ def _run(args) -> int:
                              progress=lambda m: print(f"[figures] {m}", file=sys.stderr,
                                                       flush=True))
         try:
-            meta = figures.run_all(args.out, cfg, args.figures)
+            meta = figures.run_all(args.out, cfg, args.figures, resume=not args.no_resume)
         except OSError as exc:
             raise CLIError(f"--out {args.out}: {exc.strerror or exc}") from None
     meta["executor"] = spec
