@@ -23,7 +23,7 @@ from panel.io.state import set_curdoc
 from linkacq import spectra
 from linkacq.scenario import PRESETS, Choice, Count, Quantity, Scenario, ScenarioError
 
-from app import curves, plots, scheduler
+from app import curves, lifecycle, plots, scheduler
 from app.resources import use_local_resources
 from app.scheduler import LIVE_DASHBOARDS
 from app import state as appstate
@@ -265,11 +265,22 @@ class Dashboard(pn.viewable.Viewer):
             self._doc.on_event("connection_lost", self._connection_lost)
         try:
             self._sync_controls()
-            self._refresh(restart=True, url=False)
+            # A served session starts its MC only once the browser reports the document ready
+            # (pn.state.onload). Before that, Panel counts the session as not connected, and a
+            # HoloViews plot refreshed by an MC push re-schedules itself on every tick until it
+            # is: a tab closed before then would keep its session's document lock busy forever,
+            # Bokeh would never expire it, and the whole dashboard would stay in memory.
+            self._refresh(restart=not self._served, url=False)
+            if self._served:
+                pn.state.onload(self._on_loaded)
         except BaseException:
             self.mc.close()
             raise
         LIVE_DASHBOARDS.add(self)
+
+    def _on_loaded(self):
+        if not self.mc.closed:
+            self._restart_mc()
 
     # --- layout -----------------------------------------------------------------------------
     def _build_views(self):
@@ -300,6 +311,11 @@ class Dashboard(pn.viewable.Viewer):
         self.tabs.param.watch(self._on_tab, "active")
 
     def __panel__(self):
+        if getattr(self, "_layout", None) is None:
+            self._layout = self._build_layout()
+        return self._layout
+
+    def _build_layout(self):
         groups = []
         for title, names in GROUPS.items():
             items = [self.controls[n].layout() for n in names]
@@ -541,12 +557,16 @@ class Dashboard(pn.viewable.Viewer):
     def _json(self):
         return io.StringIO(appstate.scenario_json(self.scenario))
 
+    # a class attribute: main.py's module globals are gone when a session-destroyed callback runs
+    _release_js_callbacks = staticmethod(lifecycle.release_js_callbacks)
+
     def _connection_lost(self, event):
         self.mc.close()
 
     def _destroyed(self, session_context):
         self.mc.close()
         self._mc_results = []
+        self._release_js_callbacks(getattr(self, "_layout", None))
 
 
 def create_app() -> pn.viewable.Viewable:

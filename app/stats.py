@@ -19,6 +19,11 @@ def snapshot() -> dict:
     s = scheduler.get_scheduler().stats()
     s["dashboards"] = len(scheduler.LIVE_DASHBOARDS)
     s["threads"] = threading.active_count()
+    from panel.links import Callback
+
+    # sources in Panel's class-wide JS-callback registry (each session adds its own; see
+    # app.lifecycle.release_js_callbacks): back to the baseline once closed sessions are gone
+    s["js_callback_sources"] = len(Callback.registry)
     try:
         import psutil
 

@@ -223,39 +223,63 @@ def _stats(page, server):
     return json.loads(txt)
 
 
-def _settled(probe, server, sessions=0, threads=None, seen=None):
-    """Stats once no MC registration beyond `sessions` and no job is left (else None)."""
+def _settled(probe, server, base=None, seen=None):
+    """Stats once no MC registration and no job is left and, given `base`, once live dashboards,
+    JS-callback sources and MC worker processes are back to it (else None)."""
     s = _stats(probe, server)
     if seen is not None:
         seen[:] = [s]
-    ok = s["sessions"] <= sessions and s["in_flight"] == 0 and s["queued"] == 0
-    return s if ok and (threads is None or s["threads"] <= threads) else None
+    if not (s["sessions"] == 0 and s["in_flight"] == 0 and s["queued"] == 0):
+        return None
+    if base is not None and not (s["dashboards"] <= base["dashboards"]
+                                 and s["js_callback_sources"] <= base["js_callback_sources"]
+                                 and s["threads"] <= base["threads"]
+                                 and s.get("children") == base.get("children")):
+        return None
+    return s
 
 
-def test_twenty_sessions_leave_no_jobs_or_threads(server, context):
-    """Closed tabs give back their MC registration, jobs and threads.
+#: Server RSS allowed above the baseline after 20 sessions [MB]. Measured (2 cores, load 5–8):
+#: +14 MB with nothing retained (allocator and cache warm-up), against +176 MB (≈ 9 MB per
+#: session) while closed sessions leaked; 40 MB passes the former and fails a leak of 5 sessions.
+RSS_ALLOWANCE_MB = 40
+
+
+def test_twenty_sessions_leave_nothing_behind(server, context):
+    """20 tabs opened and closed: MC registrations, jobs, threads, live dashboards, Panel's
+    JS-callback registry and worker processes return to the baseline; RSS stays within
+    RSS_ALLOWANCE_MB of it.
 
     The server runs with --unused-session-lifetime 500 --check-unused-sessions 250 (fixture), so
-    Bokeh destroys a closed tab's session within about a second; the wait below is bounded.
+    Bokeh destroys a closed tab's session within about a second; the waits below are bounded.
     """
     probe = context.new_page()  # the /stats page has no MC registration of its own
     warm = context.new_page()  # the shared pool and its threads start with the first dashboard
     _open(warm, server + "/main")
     warm.close()
-    base = wait_until(lambda: _settled(probe, server), timeout=30, interval=0.25)
-    for _ in range(20):
-        pg = context.new_page()
-        _open(pg, server + "/main")
-        pg.close()
     seen = []
     try:
-        end = wait_until(lambda: _settled(probe, server, base["sessions"], base["threads"], seen),
-                         timeout=30, interval=0.25)
+        base = wait_until(lambda: (lambda s: s if s and s["dashboards"] == 0 else None)(
+            _settled(probe, server, seen=seen)), timeout=30, interval=0.25)
+    except AssertionError:
+        raise AssertionError(f"the warm-up session was never released: {seen}") from None
+    for i in range(20):
+        pg = context.new_page()
+        # every other tab closes as soon as the page is there, before the MC has pushed anything
+        if i % 2 == 0:
+            _open(pg, server + "/main")
+        else:
+            pg.goto(server + "/main")
+        pg.close()
+    try:
+        end = wait_until(lambda: _settled(probe, server, base, seen), timeout=60, interval=0.5)
     except AssertionError:
         raise AssertionError(f"not back to baseline: before {base}, now {seen}") from None
-    assert end["sessions"] == base["sessions"] == 0
     print(f"\nserver RSS {base.get('rss_mb')} MB before, {end.get('rss_mb')} MB after 20 sessions; "
-          f"threads {base['threads']} → {end['threads']}; MC registrations {base['sessions']} → "
-          f"{end['sessions']}; dashboards not yet collected {base.get('dashboards')} → "
-          f"{end.get('dashboards')}")
+          f"threads {base['threads']} → {end['threads']}; worker processes {base.get('children')} → "
+          f"{end.get('children')}; live dashboards {base['dashboards']} → {end['dashboards']}; "
+          f"JS-callback sources {base['js_callback_sources']} → {end['js_callback_sources']}")
+    assert end["dashboards"] == base["dashboards"] == 0
+    assert end.get("children") == base.get("children")
+    assert end["rss_mb"] <= base["rss_mb"] + RSS_ALLOWANCE_MB, (base, end)
     probe.close()
