@@ -202,6 +202,8 @@ class Dashboard(pn.viewable.Viewer):
         self._stale = set(curves.VIEWS)
         self._data: dict[str, curves.ViewData] = {}
         self._mc_results: list[dict] = []
+        self._after_pending = False  # the deferred half of _refresh is scheduled
+        self._then_restart = self._then_url = False
 
         self.notice = pn.pane.Alert("\n\n".join(["**The link had problems; those fields use "
                                                  "their defaults:**"] + [f"- {e}" for e in st.errors]),
@@ -270,7 +272,7 @@ class Dashboard(pn.viewable.Viewer):
             # HoloViews plot refreshed by an MC push re-schedules itself on every tick until it
             # is: a tab closed before then would keep its session's document lock busy forever,
             # Bokeh would never expire it, and the whole dashboard would stay in memory.
-            self._refresh(restart=not self._served, url=False)
+            self._refresh(restart=not self._served, url=False, defer=False)
             if self._served:
                 pn.state.onload(self._on_loaded)
         except BaseException:
@@ -411,21 +413,24 @@ class Dashboard(pn.viewable.Viewer):
                     dep, vals = VISIBLE_WHEN[n]
                     c.view.visible = getattr(self.scenario, dep) in vals
             self.upload.visible = self.upload_help.visible = self.scenario.psd_shape == "table"
-            sc = self.scenario
-            rd = sc.detection_radius
-            self.controls["track_pitch"].extra.object = (
-                f"D_t = {sc.track_pitch / rd:.3g} R_d; overlap 2R_d − D_t = "
-                f"{2 * rd - sc.track_pitch:.4g} µrad")
-            self.controls["drift_per_rev"].extra.object = (
-                f"= {sc.drift_per_rev / rd:+.3g} R_d per revolution (+ = beam outward); "
-                f"v_r = {sc.radial_velocity:.3g} µrad/s at R0 = {sc.drift_reference_radius:.4g} µrad")
-            self.controls["scan_speed"].extra.object = f"γ = {_fmt_value(sc.scan_speed)} µrad/s"
-            self.controls["integration_time"].extra.object = (
-                f"T_int = {_fmt_value(sc.integration_time)} s")
-            self.controls["target_p_fail"].extra.object = f"= {100 * sc.target_p_fail:.3g} %"
-            self.controls["lsd"].extra.object = f"{sc.sided}-sided, per axis"
         finally:
             self._updating = False
+
+    def _update_notes(self):
+        """The derived figures under some fields (D_t in R_d, v_r, …)."""
+        sc = self.scenario
+        rd = sc.detection_radius
+        self.controls["track_pitch"].extra.object = (
+            f"D_t = {sc.track_pitch / rd:.3g} R_d; overlap 2R_d − D_t = "
+            f"{2 * rd - sc.track_pitch:.4g} µrad")
+        self.controls["drift_per_rev"].extra.object = (
+            f"= {sc.drift_per_rev / rd:+.3g} R_d per revolution (+ = beam outward); "
+            f"v_r = {sc.radial_velocity:.3g} µrad/s at R0 = {sc.drift_reference_radius:.4g} µrad")
+        self.controls["scan_speed"].extra.object = f"γ = {_fmt_value(sc.scan_speed)} µrad/s"
+        self.controls["integration_time"].extra.object = (
+            f"T_int = {_fmt_value(sc.integration_time)} s")
+        self.controls["target_p_fail"].extra.object = f"= {100 * sc.target_p_fail:.3g} %"
+        self.controls["lsd"].extra.object = f"{sc.sided}-sided, per axis"
 
     # --- views -------------------------------------------------------------------------------
     def _compute(self, view: str) -> curves.ViewData:
@@ -434,13 +439,34 @@ class Dashboard(pn.viewable.Viewer):
         self._stale.discard(view)
         return vd
 
-    def _refresh(self, restart=True, url=True):
+    def _refresh(self, restart=True, url=True, defer=True):
         v = self.view
         self._stale = set(curves.VIEWS)
         vd = self._compute(v)
         self.pipes[v].send(vd)
         self.view_note.object = vd.note
         self.csv_download.filename = f"linkacq-{v}.csv"
+        self._then_restart = self._then_restart or restart
+        self._then_url = self._then_url or url
+        if not (self._served and defer):
+            self._after_refresh()
+        elif not self._after_pending:
+            # Bokeh sends a callback's changes when it returns: the curves go out now, on their
+            # own, and the rest (field notes, key-number card, URL, MC restart: ~40–100 ms of
+            # server time and more models to patch) follows on the next tick. Several moves
+            # before that tick share one.
+            self._after_pending = True
+            pn.state.execute(self._after_refresh_in_doc, schedule=True)
+
+    def _after_refresh_in_doc(self):
+        with set_curdoc(self._doc):
+            self._after_refresh()
+
+    def _after_refresh(self):
+        self._after_pending = False
+        restart, url = self._then_restart, self._then_url
+        self._then_restart = self._then_url = False
+        self._update_notes()
         self._update_card()
         if url:
             self._update_url()

@@ -27,6 +27,9 @@ DASHED = {"drift + (beam outward)", "drift − (beam inward)", "uncorrelated win
           "correlated tracks (approximation)"}
 X_DIMS = {"rms": "sigma", "fcut": "f", "gamma": "gamma"}
 MC_COLOR = "#000000"
+#: Data interface of the elements redrawn on every input change: plain columns. HoloViews would
+#: otherwise build a pandas DataFrame per element (about a third of a redraw's server time).
+COLUMNS = ["dictionary"]
 
 
 def _line(backend, color, dashed=False, width=2.0):
@@ -63,7 +66,8 @@ def sweep_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
     layers = []
     for name, (x, y) in vd.curves.items():
         y = np.clip(np.asarray(y, float), P_FLOOR, 1.0)
-        layers.append(hv.Curve((np.asarray(x, float), y), xdim, ydim, label=name).opts(
+        layers.append(hv.Curve((np.asarray(x, float), y), xdim, ydim, label=name,
+                               datatype=COLUMNS).opts(
             backend=backend, **_line(backend, COLORS.get(name, "#777777"), name in DASHED)))
     texts_x, texts = [], []
     for name, xv in vd.vlines.items():
@@ -76,13 +80,14 @@ def sweep_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
     for name, yv in vd.hlines.items():
         layers.append(hv.HLine(_finite(yv, ylim[0]), kdims=[xdim, ydim]).opts(
             backend=backend, **_mark(backend, "#AA3377")))
-    layers.append(hv.Labels((texts_x, [ylim[1] * 0.6] * len(texts), texts), [xdim, ydim], "text")
-                  .opts(backend=backend, text_color="#555555") if backend == "bokeh" else
-                  hv.Labels((texts_x, [ylim[1] * 0.6] * len(texts), texts), [xdim, ydim], "text"))
+    labels = hv.Labels((texts_x, [ylim[1] * 0.6] * len(texts), texts), [xdim, ydim], "text",
+                       datatype=COLUMNS)
+    layers.append(labels.opts(backend=backend, text_color="#555555") if backend == "bokeh"
+                  else labels)
     px, py = vd.points.get("operating point", (float("nan"), float("nan")))
     ok = math.isfinite(px) and math.isfinite(py)
     pts = hv.Scatter(([px if ok else x_lo], [max(py, P_FLOOR) if ok else ylim[0]]), xdim, ydim,
-                     label="operating point")
+                     label="operating point", datatype=COLUMNS)
     if backend == "bokeh":
         pts = pts.opts(color="#AA3377", marker="diamond", size=14 if ok else 0, backend=backend)
     else:
@@ -118,8 +123,9 @@ def mc_overlay(view: str, points: list[dict], backend: str = "bokeh") -> hv.Over
     y = np.maximum(y, P_FLOOR)
     neg = np.maximum(y - np.maximum(lo, P_FLOOR), 0.0)
     pos = np.maximum(hi - y, 0.0)
-    bars = hv.ErrorBars((x, y, neg, pos), xdim, [ydim, "yerrneg", "yerrpos"], label="Monte Carlo")
-    sc = hv.Scatter((x, y, n), xdim, [ydim, "trials"], label="Monte Carlo")
+    bars = hv.ErrorBars((x, y, neg, pos), xdim, [ydim, "yerrneg", "yerrpos"], label="Monte Carlo",
+                        datatype=COLUMNS)
+    sc = hv.Scatter((x, y, n), xdim, [ydim, "trials"], label="Monte Carlo", datatype=COLUMNS)
     if backend == "bokeh":
         bars = bars.opts(color=MC_COLOR, line_width=1.5, backend=backend)
         sc = sc.opts(color=MC_COLOR, size=8, marker="circle", tools=["hover"], backend=backend)

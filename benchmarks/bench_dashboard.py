@@ -4,7 +4,7 @@
    the page to the next change of the curve data sources plus one animation frame (target ≤ 200 ms);
 2. preset M1 → first Monte Carlo points visible (target ≤ 3 s).
 
-    python benchmarks/bench_dashboard.py [--n 20] [--mc fake|linkacq.montecarlo:run]
+    python benchmarks/bench_dashboard.py [--n 20] [--mc fake|linkacq.montecarlo:run] [--server-log F]
 """
 
 import argparse
@@ -45,6 +45,7 @@ def main():
     ap.add_argument("--n", type=int, default=20)
     ap.add_argument("--port", type=int, default=5099)
     ap.add_argument("--mc", default=os.environ.get("LINKACQ_MC", "linkacq.montecarlo:run"))
+    ap.add_argument("--server-log", help="write the server's output to this file")
     a = ap.parse_args()
     from linkacq.commands import serve
     from playwright.sync_api import sync_playwright
@@ -52,8 +53,9 @@ def main():
     args = Namespace(port=a.port, address="127.0.0.1", allow_websocket_origin=None, dask=None)
     env = serve.environment(args)
     env["LINKACQ_MC"] = a.mc
-    proc = subprocess.Popen(serve.build_command(args), env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    log = open(a.server_log, "w") if a.server_log else subprocess.DEVNULL
+    proc = subprocess.Popen(serve.build_command(args), env=env, stdout=log,
+                            stderr=subprocess.STDOUT)
     base = f"http://127.0.0.1:{a.port}"
     try:
         for _ in range(240):
