@@ -538,6 +538,9 @@ def _relative(plan: _Plan, theta, j_r, j_t, p0, vel, times):
 # the three models on one bucket of trials
 # ---------------------------------------------------------------------------------------------
 def _hsm_bucket(plan, p0, vel, t_lo, t_hi, valid, n_samp, rng):
+    br = _ou_bridge(plan)
+    if br is not None:
+        return _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng)
     b, k = valid.shape
     dt = plan.dt
     span = n_samp * dt
@@ -556,6 +559,189 @@ def _hsm_bucket(plan, p0, vel, t_lo, t_hi, valid, n_samp, rng):
     # samples outside the scan are pushed far away so they never count
     rx = np.where(ok, rx, 1e30)
     return detection.hsm_first_contact(rx, ry, flat_t, plan.thresholds.detection_radius, step_ok)
+
+
+# ---------------------------------------------------------------------------------------------
+# HSM with Ornstein–Uhlenbeck jitter: coarse samples, exact bridge refinement where needed
+# ---------------------------------------------------------------------------------------------
+#: Bisection levels of the HSM bridge refinement: the coarse step is 2**HSM_LEVELS · plan.dt.
+HSM_LEVELS = 3
+#: An interval is left unrefined only if its bridge stays within HSM_BRIDGE_Z · sqrt(S) per axis
+#: (S the Brownian clock of the OU bridge, see `_ou_bridge`): the neglected probability is at
+#: most 2 · dof · exp(−2 z²) per unrefined interval (z = 4.5: 1e-17).
+HSM_BRIDGE_Z = 4.5
+
+
+@dataclass(frozen=True)
+class _Bridge:
+    """Constants of the OU bridge refinement for the HSM (one OU component, both axes alike)."""
+
+    sigma: float  # per-axis RMS [µrad]
+    rate: float  # λ = 2π f_r [1/s]
+    levels: int
+    steps: np.ndarray  # h of level ℓ = 0 … levels: 2^ℓ dt [s]
+    mid_gain: np.ndarray  # midpoint mean = gain · (x_a + x_b) on an interval of h_ℓ
+    mid_sd: np.ndarray  # midpoint conditional sd [µrad]
+    fluct: np.ndarray  # bound on the bridge fluctuation per axis [µrad] (z sqrt(S(h)))
+    mean_dev: np.ndarray  # max_s [s − sinh(λ h s)/sinh(λ h)]: bridge mean vs linear interpolation
+
+
+def _ou_bridge(plan: _Plan, levels: int = HSM_LEVELS, z: float = HSM_BRIDGE_Z):
+    """Bridge constants if the plan's jitter is one Ornstein–Uhlenbeck process per axis, else None.
+
+    OU: dX = −λX dt + σ sqrt(2λ) dW, i.e. X(t) = e^{−λt} (X(0) + W(τ(t))) with the clock
+    τ(t) = σ² (e^{2λt} − 1).  Given both ends of an interval of length h, X − E[X | ends] is
+    e^{−λt} times a Brownian bridge on [0, S], S = σ² (e^{2λh} − 1), so
+    P(sup |X − E[X | ends]| >= z sqrt(S)) <= 2 exp(−2 z²).  The midpoint given the ends is
+    Gaussian with mean ρ_{h/2} (x_a + x_b)/(1 + ρ_h) and variance σ² (1 − 2 ρ_{h/2}² /(1 + ρ_h)),
+    ρ_τ = e^{−λτ}; it is independent of everything outside the interval (Markov property).
+    """
+    s = plan.sampler
+    if s is None or s._band_cov is not None or len(s._ou) != 1:
+        return None
+    sigma, rate = s._ou[0]
+    h = plan.dt * 2.0 ** np.arange(levels + 1)
+    rho_half, rho_full = np.exp(-0.5 * rate * h), np.exp(-rate * h)
+    gain = rho_half / (1.0 + rho_full)
+    sd = sigma * np.sqrt(np.maximum(1.0 - 2.0 * rho_half * gain, 0.0))
+    fluct = z * sigma * np.sqrt(np.expm1(2.0 * rate * h))
+    u = np.linspace(0.0, 1.0, 2001)
+    x = rate * h[:, None]
+    # sinh is convex on x >= 0, so s − sinh(xs)/sinh(x) >= 0; its maximum, sampled densely and
+    # padded by the sampling step times the slope bound (<= 1), bounds the deviation
+    dev = np.max(u - np.sinh(x * u) / np.sinh(x), axis=1) + (u[1] - u[0])
+    return _Bridge(sigma=sigma, rate=rate, levels=levels, steps=h, mid_gain=gain, mid_sd=sd,
+                   fluct=fluct, mean_dev=dev * (x[:, 0] > 0))
+
+
+def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj):
+    """Whether the dt-sampled path inside an interval of level ``level`` provably misses R_d.
+
+    Beam − target is c(t) + R(θ(t)) e(t), c(t) = nominal(t) + R(θ(t)) L(t) − target(t) with L
+    the linear interpolation of the jitter vector between the ends and e = jitter − L.  The
+    piecewise-linear path through the dt samples stays within (h² + dt²)/8 · max|c''| + max|e|
+    of the chord [a, b]; |c''| <= γ² κ(θ_a) + 2 ω² max|L| + 2 ω |Δj|/h (ω = dθ/dt and the
+    curvature κ decrease along the spiral; the target moves linearly), and |e| <= mean_dev
+    (|j_a| + |j_b|) + sqrt(dof) · fluct except with probability <= 2 dof exp(−2 z²).
+    """
+    sp = plan.spiral
+    h, dt = br.steps[level], br.steps[0]
+    qx, qy = bx - ax, by - ay
+    qq = qx * qx + qy * qy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.clip(-(ax * qx + ay * qy) / qq, 0.0, 1.0)
+    u = np.where(qq > 0, u, 0.0)
+    mx, my = ax + u * qx, ay + u * qy
+    dist = np.sqrt(mx * mx + my * my)
+    t2 = th_a * th_a
+    omega = sp.speed / (sp.a * np.sqrt(1.0 + t2))
+    kappa = (t2 + 2.0) / (sp.a * (1.0 + t2) ** 1.5)
+    jmax = np.maximum(ja, jb)
+    curv = sp.speed ** 2 * kappa + 2.0 * omega * (omega * jmax + dj / h)
+    slack = (h * h + dt * dt) / 8.0 * curv + br.mean_dev[level] * (ja + jb) + \
+        math.sqrt(plan.dof) * br.fluct[level]
+    # an interval reaching past the scan end is never excluded (θ(t) stops there: c is not C²)
+    return (dist - slack > plan.thresholds.detection_radius) & (t_a + h <= plan.t_end)
+
+
+def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune=True,
+                     aligned=False):
+    """HSM on one bucket with OU jitter: samples every 2^levels dt, bisected where needed.
+
+    The jitter (both axes) is drawn jointly at the coarse times of all tracks, as in
+    `_hsm_bucket`.  Each coarse interval that `_hsm_excluded` cannot rule out is bisected: the
+    midpoint is drawn from the exact OU bridge of its two ends, and the two halves are tested
+    again, down to intervals of dt, where `detection.hsm_first_contact` is applied as on the
+    dense path.  The samples drawn are thus a subset of the dense dt-path with its exact law;
+    the intervals left out miss R_d except with the probability bound of `_hsm_excluded`.
+
+    ``prune=False`` refines every interval (the dense path); ``aligned=True`` draws the
+    midpoint normals of *all* intervals of a level, so that pruned and unpruned runs share one
+    random stream (for tests; it costs the dense path's random numbers).
+    """
+    b, k = valid.shape
+    sp = plan.spiral
+    lv, dt, t_end = br.levels, plan.dt, plan.t_end
+    big = br.steps[lv]
+    n_top = max(1, -(-(n_samp - 1) // (1 << lv)))
+    span = n_top * big + dt
+    idx = np.arange(k)
+    lo = np.where(valid, t_lo, -np.inf)
+    start = np.maximum.accumulate(lo - idx * span, axis=1) + idx * span
+    start = np.where(np.isfinite(start), start, 0.0)
+    times = start[:, :, None] + big * np.arange(n_top + 1)
+    flat_t = times.reshape(b, -1)
+    j_r, j_t = _jitter(plan, flat_t, rng)
+    theta = _theta_at(plan, times, start).reshape(b, -1)
+    rx, ry = _relative(plan, theta, j_r, j_t, p0, vel, flat_t)
+    shp = (b, k, n_top + 1)
+    times, theta = times, theta.reshape(shp)
+    j_r, j_t, rx, ry = (v.reshape(shp) for v in (j_r, j_t, rx, ry))
+    act = valid[:, :, None] & (times[..., :-1] <= t_end)
+    jn = np.hypot(j_r, j_t)
+    if prune:
+        dj = np.hypot(np.diff(j_r, axis=2), np.diff(j_t, axis=2))
+        act &= ~_hsm_excluded(plan, br, lv, times[..., :-1], theta[..., :-1], rx[..., :-1],
+                              ry[..., :-1], rx[..., 1:], ry[..., 1:], jn[..., :-1], jn[..., 1:], dj)
+    row, trk, m = np.nonzero(act)
+    g = trk * n_top + m
+
+    def ends(v):
+        return v[row, trk, m], v[row, trk, m + 1]
+
+    ta, tb = ends(times)
+    tha, thb = ends(theta)
+    jra, jrb = ends(j_r)
+    jta, jtb = ends(j_t)
+    ax, bx = ends(rx)
+    ay, by = ends(ry)
+    two_dof = plan.dof == 2
+    n_dof = 2 if two_dof else 1
+    for level in range(lv, 0, -1):
+        n_par = k * n_top << (lv - level)
+        if aligned:
+            zz = rng.standard_normal((n_dof, b, n_par))[:, row, g]
+        else:
+            zz = rng.standard_normal((n_dof, row.size))
+        gain, sd = br.mid_gain[level], br.mid_sd[level]
+        jrm = gain * (jra + jrb) + sd * zz[0]
+        jtm = gain * (jta + jtb) + sd * zz[1] if two_dof else np.zeros_like(jrm)
+        tm = ta + br.steps[level - 1]
+        thm = theta_at_arc_length(sp.speed * np.minimum(tm, t_end), sp.pitch, 0.5 * (tha + thb))
+        c, s = np.cos(thm), np.sin(thm)
+        rad = sp.a * thm + jrm
+        pr = p0[row]
+        if plan.moving:
+            tt = np.minimum(tm, t_end)
+            mx = rad * c - jtm * s - (pr[:, 0] + vel[row, 0] * tt)
+            my = rad * s + jtm * c - (pr[:, 1] + vel[row, 1] * tt)
+        else:
+            mx = rad * c - jtm * s - pr[:, 0]
+            my = rad * s + jtm * c - pr[:, 1]
+        # children (a, m) then (m, b)
+        row, g = np.concatenate([row, row]), np.concatenate([2 * g, 2 * g + 1])
+        ta, tb = np.concatenate([ta, tm]), np.concatenate([tm, tb])
+        tha, thb = np.concatenate([tha, thm]), np.concatenate([thm, thb])
+        jra, jrb = np.concatenate([jra, jrm]), np.concatenate([jrm, jrb])
+        jta, jtb = np.concatenate([jta, jtm]), np.concatenate([jtm, jtb])
+        ax, bx = np.concatenate([ax, mx]), np.concatenate([mx, bx])
+        ay, by = np.concatenate([ay, my]), np.concatenate([my, by])
+        if prune and level > 1:
+            ja, jb = np.hypot(jra, jta), np.hypot(jrb, jtb)
+            keep = ~_hsm_excluded(plan, br, level - 1, ta, tha, ax, ay, bx, by, ja, jb,
+                                  np.hypot(jrb - jra, jtb - jta))
+            row, g, ta, tb, tha, thb, jra, jrb, jta, jtb, ax, bx, ay, by = (
+                v[keep] for v in (row, g, ta, tb, tha, thb, jra, jrb, jta, jtb, ax, bx, ay, by))
+    # intervals of dt: the exact segment test of the dense path (a sample past the scan end is
+    # moved far away and its step dropped, as in `_hsm_bucket`)
+    inside = tb <= t_end
+    hit, t_first = detection.hsm_first_contact(
+        np.stack([ax, np.where(inside, bx, 1e30)], axis=1), np.stack([ay, by], axis=1),
+        np.stack([ta, tb], axis=1), plan.thresholds.detection_radius, inside[:, None])
+    t_det = np.full(b, np.inf)
+    np.minimum.at(t_det, row[hit], t_first[hit])
+    found = np.isfinite(t_det)
+    return found, np.where(found, t_det, np.nan)
 
 
 def _nlpm_bucket(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
