@@ -565,7 +565,7 @@ def _hsm_bucket(plan, p0, vel, t_lo, t_hi, valid, n_samp, rng):
 # HSM with Ornstein–Uhlenbeck jitter: coarse samples, exact bridge refinement where needed
 # ---------------------------------------------------------------------------------------------
 #: Bisection levels of the HSM bridge refinement: the coarse step is 2**HSM_LEVELS · plan.dt.
-HSM_LEVELS = 3
+HSM_LEVELS = 4
 #: An interval is left unrefined only if its bridge stays within HSM_BRIDGE_Z · sqrt(S) per axis
 #: (S the Brownian clock of the OU bridge, see `_ou_bridge`): the neglected probability is at
 #: most 2 · dof · exp(−2 z²) per unrefined interval (z = 4.5: 1e-17).
@@ -645,7 +645,7 @@ def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj):
 
 
 def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune=True,
-                     aligned=False):
+                     early_exit=True, aligned=False):
     """HSM on one bucket with OU jitter: samples every 2^levels dt, bisected where needed.
 
     The jitter (both axes) is drawn jointly at the coarse times of all tracks, as in
@@ -655,13 +655,19 @@ def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune
     dense path.  The samples drawn are thus a subset of the dense dt-path with its exact law;
     the intervals left out miss R_d except with the probability bound of `_hsm_excluded`.
 
-    ``prune=False`` refines every interval (the dense path); ``aligned=True`` draws the
-    midpoint normals of *all* intervals of a level, so that pruned and unpruned runs share one
-    random stream (for tests; it costs the dense path's random numbers).
+    Early exit: a sample within R_d at time T proves contact at or before T, so intervals
+    starting at or after the earliest such sample of a trial cannot change its hit flag nor its
+    first-contact time and are dropped (the interval ending at T is never excluded: its chord
+    comes within R_d).
+
+    ``prune=False`` refines every interval (the dense path, still with the early exit);
+    ``aligned=True`` draws the midpoint normals of *all* intervals of a level, so that pruned and
+    unpruned runs share one random stream (for tests; it costs the dense path's random numbers).
     """
     b, k = valid.shape
     sp = plan.spiral
     lv, dt, t_end = br.levels, plan.dt, plan.t_end
+    r2 = plan.thresholds.detection_radius ** 2
     big = br.steps[lv]
     n_top = max(1, -(-(n_samp - 1) // (1 << lv)))
     span = n_top * big + dt
@@ -675,69 +681,75 @@ def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune
     theta = _theta_at(plan, times, start).reshape(b, -1)
     rx, ry = _relative(plan, theta, j_r, j_t, p0, vel, flat_t)
     shp = (b, k, n_top + 1)
-    times, theta = times, theta.reshape(shp)
-    j_r, j_t, rx, ry = (v.reshape(shp) for v in (j_r, j_t, rx, ry))
-    act = valid[:, :, None] & (times[..., :-1] <= t_end)
-    jn = np.hypot(j_r, j_t)
+    # state of a sample: t, θ, j_r, j_t, x, y (beam − target)
+    st = np.stack([times.reshape(shp), theta.reshape(shp), j_r.reshape(shp), j_t.reshape(shp),
+                   rx.reshape(shp), ry.reshape(shp)])
+    t_in = valid[:, :, None] & (st[0] <= t_end)
+    close = t_in & (st[4] * st[4] + st[5] * st[5] < r2)
+    t_star = np.where(close, st[0], np.inf).reshape(b, -1).min(axis=1)
+    if not early_exit:
+        t_star[:] = np.inf
+    act = t_in[..., :-1] & (st[0, ..., :-1] <= t_star[:, None, None])
     if prune:
-        dj = np.hypot(np.diff(j_r, axis=2), np.diff(j_t, axis=2))
-        act &= ~_hsm_excluded(plan, br, lv, times[..., :-1], theta[..., :-1], rx[..., :-1],
-                              ry[..., :-1], rx[..., 1:], ry[..., 1:], jn[..., :-1], jn[..., 1:], dj)
-    row, trk, m = np.nonzero(act)
-    g = trk * n_top + m
-
-    def ends(v):
-        return v[row, trk, m], v[row, trk, m + 1]
-
-    ta, tb = ends(times)
-    tha, thb = ends(theta)
-    jra, jrb = ends(j_r)
-    jta, jtb = ends(j_t)
-    ax, bx = ends(rx)
-    ay, by = ends(ry)
+        jn = np.hypot(st[2], st[3])
+        a_, b_ = st[..., :-1], st[..., 1:]
+        act &= ~_hsm_excluded(plan, br, lv, a_[0], a_[1], a_[4], a_[5], b_[4], b_[5],
+                              jn[..., :-1], jn[..., 1:], np.hypot(b_[2] - a_[2], b_[3] - a_[3]))
+    lin = np.flatnonzero(act)               # into (b, k, n_top)
+    row, rest = np.divmod(lin, k * n_top)
+    g = rest                                 # interval index within the row at the top level
+    flat = st.reshape(6, -1)
+    base = row * (k * (n_top + 1)) + (rest // n_top) * (n_top + 1) + rest % n_top
+    sa, sb = flat[:, base], flat[:, base + 1]
     two_dof = plan.dof == 2
     n_dof = 2 if two_dof else 1
     for level in range(lv, 0, -1):
-        n_par = k * n_top << (lv - level)
         if aligned:
-            zz = rng.standard_normal((n_dof, b, n_par))[:, row, g]
+            zz = rng.standard_normal((n_dof, b, k * n_top << (lv - level)))[:, row, g]
         else:
             zz = rng.standard_normal((n_dof, row.size))
         gain, sd = br.mid_gain[level], br.mid_sd[level]
-        jrm = gain * (jra + jrb) + sd * zz[0]
-        jtm = gain * (jta + jtb) + sd * zz[1] if two_dof else np.zeros_like(jrm)
-        tm = ta + br.steps[level - 1]
-        thm = theta_at_arc_length(sp.speed * np.minimum(tm, t_end), sp.pitch, 0.5 * (tha + thb))
+        sm = np.empty_like(sa)
+        tm = sm[0]
+        np.add(sa[0], br.steps[level - 1], out=tm)
+        tc = np.minimum(tm, t_end)
+        thm = theta_at_arc_length(sp.speed * tc, sp.pitch, 0.5 * (sa[1] + sb[1]))
+        sm[1] = thm
+        jrm, jtm = sm[2], sm[3]
+        np.multiply(sa[2] + sb[2], gain, out=jrm)
+        jrm += sd * zz[0]
+        if two_dof:
+            np.multiply(sa[3] + sb[3], gain, out=jtm)
+            jtm += sd * zz[1]
+        else:
+            jtm[:] = 0.0
         c, s = np.cos(thm), np.sin(thm)
         rad = sp.a * thm + jrm
         pr = p0[row]
         if plan.moving:
-            tt = np.minimum(tm, t_end)
-            mx = rad * c - jtm * s - (pr[:, 0] + vel[row, 0] * tt)
-            my = rad * s + jtm * c - (pr[:, 1] + vel[row, 1] * tt)
-        else:
-            mx = rad * c - jtm * s - pr[:, 0]
-            my = rad * s + jtm * c - pr[:, 1]
+            vr = vel[row]
+            pr = pr + vr * tc[:, None]
+        np.subtract(rad * c - jtm * s, pr[:, 0], out=sm[4])
+        np.subtract(rad * s + jtm * c, pr[:, 1], out=sm[5])
+        hit_m = (tm <= t_end) & (sm[4] * sm[4] + sm[5] * sm[5] < r2)
+        if early_exit and hit_m.any():
+            np.minimum.at(t_star, row[hit_m], tm[hit_m])
         # children (a, m) then (m, b)
         row, g = np.concatenate([row, row]), np.concatenate([2 * g, 2 * g + 1])
-        ta, tb = np.concatenate([ta, tm]), np.concatenate([tm, tb])
-        tha, thb = np.concatenate([tha, thm]), np.concatenate([thm, thb])
-        jra, jrb = np.concatenate([jra, jrm]), np.concatenate([jrm, jrb])
-        jta, jtb = np.concatenate([jta, jtm]), np.concatenate([jtm, jtb])
-        ax, bx = np.concatenate([ax, mx]), np.concatenate([mx, bx])
-        ay, by = np.concatenate([ay, my]), np.concatenate([my, by])
+        sa, sb = np.concatenate([sa, sm], axis=1), np.concatenate([sm, sb], axis=1)
+        keep = sa[0] <= t_star[row]
         if prune and level > 1:
-            ja, jb = np.hypot(jra, jta), np.hypot(jrb, jtb)
-            keep = ~_hsm_excluded(plan, br, level - 1, ta, tha, ax, ay, bx, by, ja, jb,
-                                  np.hypot(jrb - jra, jtb - jta))
-            row, g, ta, tb, tha, thb, jra, jrb, jta, jtb, ax, bx, ay, by = (
-                v[keep] for v in (row, g, ta, tb, tha, thb, jra, jrb, jta, jtb, ax, bx, ay, by))
+            ja, jb = np.hypot(sa[2], sa[3]), np.hypot(sb[2], sb[3])
+            keep &= ~_hsm_excluded(plan, br, level - 1, sa[0], sa[1], sa[4], sa[5], sb[4], sb[5],
+                                   ja, jb, np.hypot(sb[2] - sa[2], sb[3] - sa[3]))
+        if not keep.all():
+            row, g, sa, sb = row[keep], g[keep], sa[:, keep], sb[:, keep]
     # intervals of dt: the exact segment test of the dense path (a sample past the scan end is
     # moved far away and its step dropped, as in `_hsm_bucket`)
-    inside = tb <= t_end
+    inside = sb[0] <= t_end
     hit, t_first = detection.hsm_first_contact(
-        np.stack([ax, np.where(inside, bx, 1e30)], axis=1), np.stack([ay, by], axis=1),
-        np.stack([ta, tb], axis=1), plan.thresholds.detection_radius, inside[:, None])
+        np.stack([sa[4], np.where(inside, sb[4], 1e30)], axis=1), np.stack([sa[5], sb[5]], axis=1),
+        np.stack([sa[0], sb[0]], axis=1), plan.thresholds.detection_radius, inside[:, None])
     t_det = np.full(b, np.inf)
     np.minimum.at(t_det, row[hit], t_first[hit])
     found = np.isfinite(t_det)

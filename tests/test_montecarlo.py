@@ -311,3 +311,85 @@ def test_fixed_ecrit_equals_fixed_rd_at_the_equivalent_radius(model):
     a = mc.run(ecrit, 600, seed=4, executor="serial")
     b = mc.run(fixed, 600, seed=4, executor="serial")
     assert (a.failures, a.detected, a.outside_scan) == (b.failures, b.detected, b.outside_scan)
+
+
+# --- HSM with OU jitter: bridge refinement and early exit -----------------------------------
+def _bm2(**kw):
+    base = dict(model="hsm", dof=2, psd_shape="lorentz", lsd=math.sqrt(160.0), sided="two",
+                f_rolloff=1.0)
+    return preset("M2", **{**base, **kw})
+
+
+def _inside_targets(sc, n, seed):
+    plan = mc._plan(sc)
+    rng = np.random.default_rng(seed)
+    p0 = rng.standard_normal((n, 2)) * sc.sigma_uc
+    p0 = p0[np.hypot(*p0.T) <= plan.spiral.r_max]
+    return plan, p0, rng.random(len(p0))
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(dof=1), dict(drift_per_rev=10.0),
+                                dict(sigma_uc=60.0)],
+                         ids=["bm2", "1dof", "drift", "near-centre"])
+def test_hsm_pruning_and_early_exit_change_nothing_on_one_stream(kw, monkeypatch):
+    """With the midpoint normals drawn for every interval (aligned stream), skipping the
+    intervals the bound rules out and those after a known contact gives the same hit flags and
+    first-contact times as refining the whole dt-path."""
+    sc = _bm2(**kw)
+    plan, p0, u = _inside_targets(sc, 1500, 3)
+    assert mc._ou_bridge(plan) is not None
+    orig = mc._hsm_tree_bucket
+    out = {}
+    for fast in (True, False):
+        monkeypatch.setattr(mc, "_hsm_tree_bucket", lambda *a, fast=fast, **k: orig(
+            *a, prune=fast, early_exit=fast, aligned=True))
+        out[fast] = mc._simulate_inside(plan, p0, u, np.random.default_rng(9))
+    (h1, t1), (h0, t0) = out[True], out[False]
+    assert 0.02 < 1 - h0.mean() < 0.98
+    assert np.array_equal(h1, h0)
+    np.testing.assert_allclose(t1[h1], t0[h0], rtol=0, atol=1e-12)
+
+
+def test_ou_bridge_midpoint_has_the_ou_law():
+    """Midpoint mean gain and sd reproduce the OU covariance exactly at every level."""
+    plan = mc._plan(_bm2())
+    br = mc._ou_bridge(plan)
+    var = br.sigma ** 2
+    for h, g, sd in zip(br.steps, br.mid_gain, br.mid_sd):
+        c_half, c_full = var * math.exp(-br.rate * h / 2), var * math.exp(-br.rate * h)
+        assert math.isclose(g * (var + c_full), c_half, rel_tol=1e-13)       # Cov(m, x_a)
+        assert math.isclose(g * g * 2 * (var + c_full) + sd * sd, var, rel_tol=1e-12)  # Var(m)
+    # the neglected probability per unrefined interval is negligible
+    assert 2 * plan.dof * math.exp(-2 * mc.HSM_BRIDGE_Z ** 2) < 1e-15
+
+
+def test_hsm_exclusion_bound_is_not_vacuous(monkeypatch):
+    """With a far too small bridge allowance (z = 0.3) pruning does lose contacts: the
+    aligned-stream comparison above is sensitive to a wrong bound."""
+    sc = _bm2()
+    plan, p0, u = _inside_targets(sc, 1500, 4)
+    orig_bridge, orig = mc._ou_bridge, mc._hsm_tree_bucket
+    out = {}
+    for fast in (True, False):
+        monkeypatch.setattr(mc, "_ou_bridge", lambda p, fast=fast: orig_bridge(
+            p, z=0.3 if fast else mc.HSM_BRIDGE_Z))
+        monkeypatch.setattr(mc, "_hsm_tree_bucket", lambda *a, fast=fast, **k: orig(
+            *a, prune=fast, early_exit=fast, aligned=True))
+        out[fast] = mc._simulate_inside(plan, p0, u, np.random.default_rng(9))
+    assert (out[True][0] != out[False][0]).sum() > 0
+
+
+def test_hsm_bridge_engine_agrees_with_dense_path(monkeypatch):
+    """BM2: the refined engine and the dense dt-path engine (independent streams) agree
+    within the trial-count interval, for P_fail and the mean detection time."""
+    sc = _bm2()
+    n = 12000
+    a = run(sc, n, 21)
+    monkeypatch.setattr(mc, "_ou_bridge", lambda plan, **k: None)
+    b = run(sc, n, 22)
+    ok, tol = agree(a.p_fail, a.inside, b.p_fail, b.inside)
+    assert ok, (a.p_fail, b.p_fail, tol)
+    assert 0.1 < a.p_fail < 0.25
+    sd = math.sqrt(0.5 * (np.var(a.detection_times) + np.var(b.detection_times)))
+    assert abs(a.detection_time_mean - b.detection_time_mean) <= 4 * sd * math.sqrt(
+        1 / a.detected + 1 / b.detected)
