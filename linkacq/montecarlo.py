@@ -587,7 +587,17 @@ class _Bridge:
 
 
 def _ou_bridge(plan: _Plan, levels: int = HSM_LEVELS, z: float = HSM_BRIDGE_Z):
-    """Bridge constants if the plan's jitter is one Ornstein–Uhlenbeck process per axis, else None.
+    """`_Bridge` constants if the plan's jitter is one Ornstein–Uhlenbeck process per axis
+    (a Lorentzian spectrum), else None (the HSM then samples the dense dt-path)."""
+    s = plan.sampler
+    if s is None or s._band_cov is not None or len(s._ou) != 1:
+        return None
+    return _ou_bridge_constants(*s._ou[0], float(plan.dt), int(levels), float(z))
+
+
+@functools.lru_cache(maxsize=64)
+def _ou_bridge_constants(sigma: float, rate: float, dt: float, levels: int, z: float) -> _Bridge:
+    """Constants of the bridge refinement on the levels h = 2^ℓ dt, ℓ = 0 … levels.
 
     OU: dX = −λX dt + σ sqrt(2λ) dW, i.e. X(t) = e^{−λt} (X(0) + W(τ(t))) with the clock
     τ(t) = σ² (e^{2λt} − 1).  Given both ends of an interval of length h, X − E[X | ends] is
@@ -596,22 +606,20 @@ def _ou_bridge(plan: _Plan, levels: int = HSM_LEVELS, z: float = HSM_BRIDGE_Z):
     Gaussian with mean ρ_{h/2} (x_a + x_b)/(1 + ρ_h) and variance σ² (1 − 2 ρ_{h/2}² /(1 + ρ_h)),
     ρ_τ = e^{−λτ}; it is independent of everything outside the interval (Markov property).
     """
-    s = plan.sampler
-    if s is None or s._band_cov is not None or len(s._ou) != 1:
-        return None
-    sigma, rate = s._ou[0]
-    h = plan.dt * 2.0 ** np.arange(levels + 1)
+    h = dt * 2.0 ** np.arange(levels + 1)
     rho_half, rho_full = np.exp(-0.5 * rate * h), np.exp(-rate * h)
     gain = rho_half / (1.0 + rho_full)
     sd = sigma * np.sqrt(np.maximum(1.0 - 2.0 * rho_half * gain, 0.0))
     fluct = z * sigma * np.sqrt(np.expm1(2.0 * rate * h))
     u = np.linspace(0.0, 1.0, 2001)
     x = rate * h[:, None]
-    # sinh is convex on x >= 0, so s − sinh(xs)/sinh(x) >= 0; its maximum, sampled densely and
-    # padded by the sampling step times the slope bound (<= 1), bounds the deviation
-    dev = np.max(u - np.sinh(x * u) / np.sinh(x), axis=1) + (u[1] - u[0])
+    # E[X(a + s h) | ends] = (sinh(x(1 − s)) x_a + sinh(xs) x_b)/sinh(x), x = λh; sinh is convex
+    # on x >= 0, so 0 <= s − sinh(xs)/sinh(x); its maximum, sampled densely and padded by the
+    # grid step times the slope bound max(1, x coth x − 1), bounds both coefficients' deviation
+    slope = np.maximum(1.0, x[:, 0] / np.tanh(x[:, 0]) - 1.0)
+    dev = np.max(u - np.sinh(x * u) / np.sinh(x), axis=1) + (u[1] - u[0]) * slope
     return _Bridge(sigma=sigma, rate=rate, levels=levels, steps=h, mid_gain=gain, mid_sd=sd,
-                   fluct=fluct, mean_dev=dev * (x[:, 0] > 0))
+                   fluct=fluct, mean_dev=dev)
 
 
 def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj):
@@ -620,9 +628,12 @@ def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj):
     Beam − target is c(t) + R(θ(t)) e(t), c(t) = nominal(t) + R(θ(t)) L(t) − target(t) with L
     the linear interpolation of the jitter vector between the ends and e = jitter − L.  The
     piecewise-linear path through the dt samples stays within (h² + dt²)/8 · max|c''| + max|e|
-    of the chord [a, b]; |c''| <= γ² κ(θ_a) + 2 ω² max|L| + 2 ω |Δj|/h (ω = dθ/dt and the
-    curvature κ decrease along the spiral; the target moves linearly), and |e| <= mean_dev
-    (|j_a| + |j_b|) + sqrt(dof) · fluct except with probability <= 2 dof exp(−2 z²).
+    of the chord [a, b] (interpolation error of a C² curve, for the coarse and the dt chords);
+    |c''| <= γ² κ(θ_a) + 2 ω² max|L| + 2 ω |Δj|/h (ω = dθ/dt and the curvature κ decrease along
+    the spiral, |d²θ/dt²| <= ω²/2; the target moves linearly), and
+    |e| <= mean_dev (|j_a| + |j_b|) + sqrt(dof) · fluct except with probability
+    <= 2 dof exp(−2 z²) (`_ou_bridge`).  ``ja``, ``jb``: jitter norms at the ends, ``dj``: norm
+    of their difference.
     """
     sp = plan.spiral
     h, dt = br.steps[level], br.steps[0]
@@ -630,18 +641,17 @@ def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj):
     qq = qx * qx + qy * qy
     with np.errstate(invalid="ignore", divide="ignore"):
         u = np.clip(-(ax * qx + ay * qy) / qq, 0.0, 1.0)
-    u = np.where(qq > 0, u, 0.0)
+    u[~(qq > 0)] = 0.0
     mx, my = ax + u * qx, ay + u * qy
-    dist = np.sqrt(mx * mx + my * my)
     t2 = th_a * th_a
-    omega = sp.speed / (sp.a * np.sqrt(1.0 + t2))
-    kappa = (t2 + 2.0) / (sp.a * (1.0 + t2) ** 1.5)
-    jmax = np.maximum(ja, jb)
-    curv = sp.speed ** 2 * kappa + 2.0 * omega * (omega * jmax + dj / h)
-    slack = (h * h + dt * dt) / 8.0 * curv + br.mean_dev[level] * (ja + jb) + \
-        math.sqrt(plan.dof) * br.fluct[level]
+    q = np.sqrt(t2 + 1.0)
+    omega = sp.speed / (sp.a * q)
+    kappa = (t2 + 2.0) / (sp.a * q * q * q)
+    curv = sp.speed ** 2 * kappa + 2.0 * omega * (omega * np.maximum(ja, jb) + dj / h)
+    reach = plan.thresholds.detection_radius + (h * h + dt * dt) / 8.0 * curv + \
+        br.mean_dev[level] * (ja + jb) + math.sqrt(plan.dof) * br.fluct[level]
     # an interval reaching past the scan end is never excluded (θ(t) stops there: c is not C²)
-    return (dist - slack > plan.thresholds.detection_radius) & (t_a + h <= plan.t_end)
+    return (mx * mx + my * my > reach * reach) & (t_a + h <= plan.t_end)
 
 
 def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune=True,
