@@ -654,6 +654,38 @@ def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj):
     return (mx * mx + my * my > reach * reach) & (t_a + h <= plan.t_end)
 
 
+def _ou_blocks(br, start, n_top, n_dof, rng):
+    """OU jitter (n_dof axes) at start + i·H, i = 0 … n_top, of consecutive blocks (B, K).
+
+    The exact Markov recursion x' = ρ x + σ sqrt(1 − ρ²) ξ over every step: within a block
+    (step H, ρ = e^{−λH}) the noise part F is one linear filter over all blocks at once, so
+    x_i = ρ^i x_0 + F_i; the block starts follow from the previous block's end over the gap.
+    Blocks must not overlap (gaps >= 0).
+    """
+    from scipy.signal import lfilter
+
+    sigma, rate, big = br.sigma, br.rate, br.steps[br.levels]
+    b, k = start.shape
+    z = rng.standard_normal((n_dof, b, k, n_top + 1))
+    rho = math.exp(-rate * big)
+    free = lfilter([sigma * math.sqrt(-math.expm1(-2.0 * rate * big))], [1.0, -rho], z[..., 1:],
+                   axis=-1)
+    pw = rho ** np.arange(1, n_top + 1)
+    gap = start[:, 1:] - (start[:, :-1] + n_top * big)
+    rho_g = np.exp(-rate * gap)
+    kick_g = sigma * np.sqrt(-np.expm1(-2.0 * rate * gap)) * z[:, :, 1:, 0]
+    x0 = np.empty((n_dof, b, k))
+    x0[:, :, 0] = sigma * z[:, :, 0, 0]
+    for j in range(1, k):
+        end = pw[-1] * x0[:, :, j - 1] + free[:, :, j - 1, -1]
+        x0[:, :, j] = rho_g[:, j - 1] * end + kick_g[:, :, j - 1]
+    out = np.empty((n_dof, b, k, n_top + 1))
+    out[..., 0] = x0
+    np.multiply(x0[..., None], pw, out=out[..., 1:])
+    out[..., 1:] += free
+    return out
+
+
 def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune=True,
                      early_exit=True, aligned=False):
     """HSM on one bucket with OU jitter: samples every 2^levels dt, bisected where needed.
@@ -684,10 +716,12 @@ def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune
     idx = np.arange(k)
     lo = np.where(valid, t_lo, -np.inf)
     start = np.maximum.accumulate(lo - idx * span, axis=1) + idx * span
-    start = np.where(np.isfinite(start), start, 0.0)
+    start = np.where(np.isfinite(start), start, idx * span)  # (rows without a valid track)
     times = start[:, :, None] + big * np.arange(n_top + 1)
     flat_t = times.reshape(b, -1)
-    j_r, j_t = _jitter(plan, flat_t, rng)
+    jit = _ou_blocks(br, start, n_top, 2 if plan.dof == 2 else 1, rng)
+    j_r = jit[0].reshape(b, -1)
+    j_t = jit[1].reshape(b, -1) if plan.dof == 2 else np.zeros_like(j_r)
     theta = _theta_at(plan, times, start).reshape(b, -1)
     rx, ry = _relative(plan, theta, j_r, j_t, p0, vel, flat_t)
     shp = (b, k, n_top + 1)
@@ -857,6 +891,25 @@ def _lim_chunk(plan, p0, vel, theta, rng):
     return hit, np.where(hit, t_first, np.nan)
 
 
+#: Buckets of fewer trials are merged into the next larger size (HSM): a bucket costs a fixed
+#: ~1 ms of Python and numpy call overhead, which dominated the few-trial buckets of the tail.
+MIN_BUCKET_ROWS = 64
+
+
+def _merge_small_buckets(size):
+    """Raise the sizes of buckets with fewer than MIN_BUCKET_ROWS trials to the next size."""
+    size = size.copy()
+    vals, counts = np.unique(size, return_counts=True)
+    carry = 0
+    for i in range(len(vals) - 1):
+        carry += counts[i]
+        if carry < MIN_BUCKET_ROWS:
+            size[size == vals[i]] = vals[i + 1]
+        else:
+            carry = 0
+    return size
+
+
 def _simulate_inside(plan: _Plan, p0, u, rng):
     """Detection flags and times for targets inside the scan (B trials)."""
     b = p0.shape[0]
@@ -888,6 +941,8 @@ def _simulate_inside(plan: _Plan, p0, u, rng):
         need = np.where(valid, i_hi - i_lo + 1, 0).max(axis=1)
     n_valid = valid.sum(axis=1)
     size = _ladder(need)
+    if plan.model == "hsm":
+        size = _merge_small_buckets(size)
     for s in np.unique(size):
         rows = np.flatnonzero(size == s)
         kb = max(int(n_valid[rows].max()), 1)

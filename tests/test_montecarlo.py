@@ -393,3 +393,21 @@ def test_hsm_bridge_engine_agrees_with_dense_path(monkeypatch):
     sd = math.sqrt(0.5 * (np.var(a.detection_times) + np.var(b.detection_times)))
     assert abs(a.detection_time_mean - b.detection_time_mean) <= 4 * sd * math.sqrt(
         1 / a.detected + 1 / b.detected)
+
+
+def test_ou_blocks_have_the_ou_covariance():
+    """The coarse OU samples of consecutive blocks (within-block filter, recursion over the
+    gaps) have covariance σ² exp(−λ|Δt|) within sampling error (n = 40000 rows)."""
+    br = mc._ou_bridge(mc._plan(_bm2()))
+    n, k, n_top = 40000, 3, 3
+    span = n_top * br.steps[-1]
+    start = np.array([0.0, span + 0.01, 2 * span + 0.25])[None, :].repeat(n, axis=0)
+    x = mc._ou_blocks(br, start, n_top, 2, np.random.default_rng(2))
+    assert x.shape == (2, n, k, n_top + 1)
+    t = (start[0][:, None] + br.steps[-1] * np.arange(n_top + 1)).ravel()
+    want = br.sigma ** 2 * np.exp(-br.rate * np.abs(t[:, None] - t[None, :]))
+    for axis in range(2):
+        got = np.cov(x[axis].reshape(n, -1), rowvar=False)
+        np.testing.assert_allclose(got, want, rtol=0, atol=5 * br.sigma ** 2 * math.sqrt(2 / n))
+    cross = np.mean(x[0].reshape(n, -1) * x[1].reshape(n, -1))
+    assert abs(cross) < 5 * br.sigma ** 2 / math.sqrt(n)
