@@ -622,7 +622,15 @@ def _ou_bridge_constants(sigma: float, rate: float, dt: float, levels: int, z: f
                    fluct=fluct, mean_dev=dev)
 
 
-def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj):
+def _spiral_rates(sp, theta):
+    """ω = dθ/dt and the nominal acceleration γ² κ at θ; both decrease along the spiral."""
+    t2 = theta * theta
+    q = np.sqrt(t2 + 1.0)
+    omega = sp.speed / (sp.a * q)
+    return omega, (sp.speed ** 2 / sp.a) * (t2 + 2.0) / (q * q * q)
+
+
+def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj, rates=None):
     """Whether the dt-sampled path inside an interval of level ``level`` provably misses R_d.
 
     Beam − target is c(t) + R(θ(t)) e(t), c(t) = nominal(t) + R(θ(t)) L(t) − target(t) with L
@@ -633,7 +641,7 @@ def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj):
     the spiral, |d²θ/dt²| <= ω²/2; the target moves linearly), and
     |e| <= mean_dev (|j_a| + |j_b|) + sqrt(dof) · fluct except with probability
     <= 2 dof exp(−2 z²) (`_ou_bridge`).  ``ja``, ``jb``: jitter norms at the ends, ``dj``: norm
-    of their difference.
+    of their difference; ``rates``: (ω, γ² κ) at θ_a or at any earlier θ (default: at θ_a).
     """
     sp = plan.spiral
     h, dt = br.steps[level], br.steps[0]
@@ -643,11 +651,8 @@ def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj):
         u = np.clip(-(ax * qx + ay * qy) / qq, 0.0, 1.0)
     u[~(qq > 0)] = 0.0
     mx, my = ax + u * qx, ay + u * qy
-    t2 = th_a * th_a
-    q = np.sqrt(t2 + 1.0)
-    omega = sp.speed / (sp.a * q)
-    kappa = (t2 + 2.0) / (sp.a * q * q * q)
-    curv = sp.speed ** 2 * kappa + 2.0 * omega * (omega * np.maximum(ja, jb) + dj / h)
+    omega, nom = _spiral_rates(sp, th_a) if rates is None else rates
+    curv = nom + 2.0 * omega * (omega * np.maximum(ja, jb) + dj / h)
     reach = plan.thresholds.detection_radius + (h * h + dt * dt) / 8.0 * curv + \
         br.mean_dev[level] * (ja + jb) + math.sqrt(plan.dof) * br.fluct[level]
     # an interval reaching past the scan end is never excluded (θ(t) stops there: c is not C²)
@@ -657,33 +662,31 @@ def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj):
 def _ou_blocks(br, start, n_top, n_dof, rng):
     """OU jitter (n_dof axes) at start + i·H, i = 0 … n_top, of consecutive blocks (B, K).
 
-    The exact Markov recursion x' = ρ x + σ sqrt(1 − ρ²) ξ over every step: within a block
-    (step H, ρ = e^{−λH}) the noise part F is one linear filter over all blocks at once, so
-    x_i = ρ^i x_0 + F_i; the block starts follow from the previous block's end over the gap.
-    Blocks must not overlap (gaps >= 0).
+    The exact Markov recursion x' = ρ x + σ sqrt(1 − ρ²) ξ over every step: within the blocks
+    (step H) it runs column by column over all blocks at once, over the gap between blocks
+    track by track.  Blocks must not overlap (gaps >= 0).
     """
-    from scipy.signal import lfilter
-
     sigma, rate, big = br.sigma, br.rate, br.steps[br.levels]
     b, k = start.shape
     z = rng.standard_normal((n_dof, b, k, n_top + 1))
     rho = math.exp(-rate * big)
-    free = lfilter([sigma * math.sqrt(-math.expm1(-2.0 * rate * big))], [1.0, -rho], z[..., 1:],
-                   axis=-1)
+    kick = sigma * math.sqrt(-math.expm1(-2.0 * rate * big))
+    # noise part of the block from a zero start: free_i = ρ free_{i−1} + kick ξ_i
+    free = z[..., 1:]
+    free *= kick
+    for i in range(1, n_top):
+        free[..., i] += rho * free[..., i - 1]
     pw = rho ** np.arange(1, n_top + 1)
     gap = start[:, 1:] - (start[:, :-1] + n_top * big)
     rho_g = np.exp(-rate * gap)
     kick_g = sigma * np.sqrt(-np.expm1(-2.0 * rate * gap)) * z[:, :, 1:, 0]
-    x0 = np.empty((n_dof, b, k))
-    x0[:, :, 0] = sigma * z[:, :, 0, 0]
+    x0 = z[..., 0]
+    x0[:, :, 0] *= sigma
     for j in range(1, k):
-        end = pw[-1] * x0[:, :, j - 1] + free[:, :, j - 1, -1]
-        x0[:, :, j] = rho_g[:, j - 1] * end + kick_g[:, :, j - 1]
-    out = np.empty((n_dof, b, k, n_top + 1))
-    out[..., 0] = x0
-    np.multiply(x0[..., None], pw, out=out[..., 1:])
-    out[..., 1:] += free
-    return out
+        x0[:, :, j] = rho_g[:, j - 1] * (pw[-1] * x0[:, :, j - 1] + free[:, :, j - 1, -1]) + \
+            kick_g[:, :, j - 1]
+    free += x0[..., None] * pw                 # x_i = ρ^i x_0 + free_i, in place in z
+    return z
 
 
 def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune=True,
@@ -735,10 +738,13 @@ def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune
         t_star[:] = np.inf
     act = t_in[..., :-1] & (st[0, ..., :-1] <= t_star[:, None, None])
     if prune:
-        jn = np.hypot(st[2], st[3])
+        jn = np.sqrt(st[2] * st[2] + st[3] * st[3])
         a_, b_ = st[..., :-1], st[..., 1:]
+        dr, dtn = b_[2] - a_[2], b_[3] - a_[3]
+        om, nom = _spiral_rates(sp, st[1, :, :, 0])    # at each block's start: bounds for it
         act &= ~_hsm_excluded(plan, br, lv, a_[0], a_[1], a_[4], a_[5], b_[4], b_[5],
-                              jn[..., :-1], jn[..., 1:], np.hypot(b_[2] - a_[2], b_[3] - a_[3]))
+                              jn[..., :-1], jn[..., 1:], np.sqrt(dr * dr + dtn * dtn),
+                              rates=(om[..., None], nom[..., None]))
     lin = np.flatnonzero(act)               # into (b, k, n_top)
     row, rest = np.divmod(lin, k * n_top)
     g = rest                                 # interval index within the row at the top level
@@ -783,9 +789,11 @@ def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune
         sa, sb = np.concatenate([sa, sm], axis=1), np.concatenate([sm, sb], axis=1)
         keep = sa[0] <= t_star[row]
         if prune and level > 1:
-            ja, jb = np.hypot(sa[2], sa[3]), np.hypot(sb[2], sb[3])
+            ja = np.sqrt(sa[2] * sa[2] + sa[3] * sa[3])
+            jb = np.sqrt(sb[2] * sb[2] + sb[3] * sb[3])
+            dr, dtn = sb[2] - sa[2], sb[3] - sa[3]
             keep &= ~_hsm_excluded(plan, br, level - 1, sa[0], sa[1], sa[4], sa[5], sb[4], sb[5],
-                                   ja, jb, np.hypot(sb[2] - sa[2], sb[3] - sa[3]))
+                                   ja, jb, np.sqrt(dr * dr + dtn * dtn))
         if not keep.all():
             row, g, sa, sb = row[keep], g[keep], sa[:, keep], sb[:, keep]
     # intervals of dt: the exact segment test of the dense path (a sample past the scan end is
