@@ -787,7 +787,7 @@ def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune
         # children (a, m) then (m, b)
         row, g = np.concatenate([row, row]), np.concatenate([2 * g, 2 * g + 1])
         sa, sb = np.concatenate([sa, sm], axis=1), np.concatenate([sm, sb], axis=1)
-        keep = sa[0] <= t_star[row]
+        keep = (sa[0] <= t_star[row]) & (sa[0] <= t_end)   # (halves after the scan's end)
         if prune and level > 1:
             ja = np.sqrt(sa[2] * sa[2] + sa[3] * sa[3])
             jb = np.sqrt(sb[2] * sb[2] + sb[3] * sb[3])

@@ -411,3 +411,24 @@ def test_ou_blocks_have_the_ou_covariance():
         np.testing.assert_allclose(got, want, rtol=0, atol=5 * br.sigma ** 2 * math.sqrt(2 / n))
     cross = np.mean(x[0].reshape(n, -1) * x[1].reshape(n, -1))
     assert abs(cross) < 5 * br.sigma ** 2 / math.sqrt(n)
+
+
+def test_hsm_bridge_tests_no_sample_after_the_scan_end(monkeypatch):
+    """Targets near R_max: the dt-intervals handed to the exact segment test never start after
+    t_end, and those reaching past it have their step dropped (as on the dense path)."""
+    sc = _bm2(scan_radius=320.0)
+    plan, p0, u = _inside_targets(sc, 1000, 5)
+    seen = []
+    orig = mc.detection.hsm_first_contact
+
+    def spy(rx, ry, times, radius, valid=None):
+        seen.append((times.copy(), valid.copy()))
+        return orig(rx, ry, times, radius, valid)
+
+    monkeypatch.setattr(mc.detection, "hsm_first_contact", spy)
+    mc._simulate_inside(plan, p0, u, np.random.default_rng(1))
+    times = np.concatenate([t for t, _ in seen])
+    valid = np.concatenate([v for _, v in seen])[:, 0]
+    assert np.all(times[:, 0] <= plan.t_end)
+    assert np.any(times[:, 1] > plan.t_end)       # the case occurs
+    assert not np.any(valid & (times[:, 1] > plan.t_end))
