@@ -271,7 +271,8 @@ SMALL = dict(sigma_uc=450.0, track_pitch=300.0)
     dict(model="nlpm", dof=1, psd_shape="blwgn", f_cut=0.5, level_kind="rms", rms=60.0,
          drift_per_rev=40.0),
     dict(model="nlpm", dof=2, psd_shape="lorentz", f_rolloff=0.05, level_kind="rms", rms=50.0),
-], ids=["hsm-2dof", "lim-1dof", "nlpm-1dof-drift", "nlpm-2dof-lorentz"])
+    dict(model="hsm", dof=2, psd_shape="lorentz", f_rolloff=0.05, level_kind="rms", rms=50.0),
+], ids=["hsm-2dof", "lim-1dof", "nlpm-1dof-drift", "nlpm-2dof-lorentz", "hsm-2dof-lorentz"])
 def test_engine_agrees_with_reference(kw):
     from linkacq import reference
 
