@@ -565,7 +565,7 @@ def _hsm_bucket(plan, p0, vel, t_lo, t_hi, valid, n_samp, rng):
 # HSM with Ornstein–Uhlenbeck jitter: coarse samples, exact bridge refinement where needed
 # ---------------------------------------------------------------------------------------------
 #: Bisection levels of the HSM bridge refinement: the coarse step is 2**HSM_LEVELS · plan.dt.
-HSM_LEVELS = 4
+HSM_LEVELS = 5
 #: An interval is left unrefined only if its bridge stays within HSM_BRIDGE_Z · sqrt(S) per axis
 #: (S the Brownian clock of the OU bridge, see `_ou_bridge`): the neglected probability is at
 #: most 2 · dof · exp(−2 z²) per unrefined interval (z = 4.5: 1e-17).
@@ -785,7 +785,9 @@ def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune
         if early_exit and hit_m.any():
             np.minimum.at(t_star, row[hit_m], tm[hit_m])
         # children (a, m) then (m, b)
-        row, g = np.concatenate([row, row]), np.concatenate([2 * g, 2 * g + 1])
+        row = np.concatenate([row, row])
+        if aligned:
+            g = np.concatenate([2 * g, 2 * g + 1])
         sa, sb = np.concatenate([sa, sm], axis=1), np.concatenate([sm, sb], axis=1)
         keep = (sa[0] <= t_star[row]) & (sa[0] <= t_end)   # (halves after the scan's end)
         if prune and level > 1:
@@ -795,7 +797,10 @@ def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune
             keep &= ~_hsm_excluded(plan, br, level - 1, sa[0], sa[1], sa[4], sa[5], sb[4], sb[5],
                                    ja, jb, np.sqrt(dr * dr + dtn * dtn))
         if not keep.all():
-            row, g, sa, sb = row[keep], g[keep], sa[:, keep], sb[:, keep]
+            sel = np.flatnonzero(keep)
+            row, sa, sb = row[sel], sa.take(sel, axis=1), sb.take(sel, axis=1)
+            if aligned:
+                g = g[sel]
     # intervals of dt: the exact segment test of the dense path (a sample past the scan end is
     # moved far away and its step dropped, as in `_hsm_bucket`)
     inside = sb[0] <= t_end
