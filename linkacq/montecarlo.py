@@ -21,6 +21,17 @@ phase of the integration-window lattice.  Instead of propagating the beam over t
    within a passage (Sec. 4.2) are exact.  LIM window means come jointly for all windows of
    all tracks from :func:`linkacq.noise.sample_window_means`.
 4. Detection on the samples with :mod:`linkacq.detection`.
+5. HSM with Ornstein–Uhlenbeck (Lorentzian) jitter (`_hsm_tree_bucket`): the dense path is
+   the dt-sampled one above, but only its samples that matter are drawn.  The jitter is drawn
+   every 2^HSM_LEVELS dt; an interval is bisected, its midpoint drawn from the exact OU bridge of
+   its ends (Markov property), unless a rigorous bound (`_hsm_excluded`: nominal curvature,
+   rotation of the jitter frame, bridge excursion <= HSM_BRIDGE_Z sqrt(S)) shows that the dense
+   path cannot come within R_d inside it; intervals of dt get the exact segment test.  After
+   the first sample within R_d, later intervals of that trial are dropped (early exit: they
+   cannot change the hit flag or the first-contact time).  The law of the result is that of
+   the dense path except with probability <= 2 dof exp(−2 z²) (1e-17 at z = 4.5) per interval
+   left unrefined (at most twice the trial's dt steps: ~1e-14 per trial for BM2), far below
+   ``tail_bound``.  Other spectra keep the dense path (`_hsm_bucket`).
 
 Trials with similar block lengths are grouped ("buckets") so arrays stay rectangular; cost per
 trial does not grow with the scan length.
