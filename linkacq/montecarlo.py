@@ -21,6 +21,17 @@ phase of the integration-window lattice.  Instead of propagating the beam over t
    within a passage (Sec. 4.2) are exact.  LIM window means come jointly for all windows of
    all tracks from :func:`linkacq.noise.sample_window_means`.
 4. Detection on the samples with :mod:`linkacq.detection`.
+5. HSM with Ornstein–Uhlenbeck (Lorentzian) jitter (`_hsm_tree_bucket`): the dense path is
+   the dt-sampled one above, but only its samples that matter are drawn.  The jitter is drawn
+   every 2^HSM_LEVELS dt; an interval is bisected, its midpoint drawn from the exact OU bridge of
+   its ends (Markov property), unless a rigorous bound (`_hsm_excluded`: nominal curvature,
+   rotation of the jitter frame, bridge excursion <= HSM_BRIDGE_Z sqrt(S)) shows that the dense
+   path cannot come within R_d inside it; intervals of dt get the exact segment test.  After
+   the first sample within R_d, later intervals of that trial are dropped (early exit: they
+   cannot change the hit flag or the first-contact time).  The law of the result is that of
+   the dense path except with probability <= 2 dof exp(−2 z²) (1e-17 at z = 4.5) per interval
+   left unrefined (at most twice the trial's dt steps: ~1e-14 per trial for BM2), far below
+   ``tail_bound``.  Other spectra keep the dense path (`_hsm_bucket`).
 
 Trials with similar block lengths are grouped ("buckets") so arrays stay rectangular; cost per
 trial does not grow with the scan length.
@@ -543,6 +554,9 @@ def _relative(plan: _Plan, theta, j_r, j_t, p0, vel, times):
 # the three models on one bucket of trials
 # ---------------------------------------------------------------------------------------------
 def _hsm_bucket(plan, p0, vel, t_lo, t_hi, valid, n_samp, rng):
+    br = _ou_bridge(plan)
+    if br is not None:
+        return _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng)
     b, k = valid.shape
     dt = plan.dt
     span = n_samp * dt
@@ -561,6 +575,258 @@ def _hsm_bucket(plan, p0, vel, t_lo, t_hi, valid, n_samp, rng):
     # samples outside the scan are pushed far away so they never count
     rx = np.where(ok, rx, 1e30)
     return detection.hsm_first_contact(rx, ry, flat_t, plan.thresholds.detection_radius, step_ok)
+
+
+# ---------------------------------------------------------------------------------------------
+# HSM with Ornstein–Uhlenbeck jitter: coarse samples, exact bridge refinement where needed
+# ---------------------------------------------------------------------------------------------
+#: Bisection levels of the HSM bridge refinement: the coarse step is 2**HSM_LEVELS · plan.dt.
+HSM_LEVELS = 5
+#: An interval is left unrefined only if its bridge stays within HSM_BRIDGE_Z · sqrt(S) per axis
+#: (S the Brownian clock of the OU bridge, see `_ou_bridge`): the neglected probability is at
+#: most 2 · dof · exp(−2 z²) per unrefined interval (z = 4.5: 1e-17).
+HSM_BRIDGE_Z = 4.5
+
+
+@dataclass(frozen=True)
+class _Bridge:
+    """Constants of the OU bridge refinement for the HSM (one OU component, both axes alike)."""
+
+    sigma: float  # per-axis RMS [µrad]
+    rate: float  # λ = 2π f_r [1/s]
+    levels: int
+    steps: np.ndarray  # h of level ℓ = 0 … levels: 2^ℓ dt [s]
+    mid_gain: np.ndarray  # midpoint mean = gain · (x_a + x_b) on an interval of h_ℓ
+    mid_sd: np.ndarray  # midpoint conditional sd [µrad]
+    fluct: np.ndarray  # bound on the bridge fluctuation per axis [µrad] (z sqrt(S(h)))
+    mean_dev: np.ndarray  # max_s [s − sinh(λ h s)/sinh(λ h)]: bridge mean vs linear interpolation
+
+
+def _ou_bridge(plan: _Plan, levels: int = HSM_LEVELS, z: float = HSM_BRIDGE_Z):
+    """`_Bridge` constants if the plan's jitter is one Ornstein–Uhlenbeck process per axis
+    (a Lorentzian spectrum), else None (the HSM then samples the dense dt-path)."""
+    s = plan.sampler
+    if s is None or s._band_cov is not None or len(s._ou) != 1:
+        return None
+    return _ou_bridge_constants(*s._ou[0], float(plan.dt), int(levels), float(z))
+
+
+@functools.lru_cache(maxsize=64)
+def _ou_bridge_constants(sigma: float, rate: float, dt: float, levels: int, z: float) -> _Bridge:
+    """Constants of the bridge refinement on the levels h = 2^ℓ dt, ℓ = 0 … levels.
+
+    OU: dX = −λX dt + σ sqrt(2λ) dW, i.e. X(t) = e^{−λt} (X(0) + W(τ(t))) with the clock
+    τ(t) = σ² (e^{2λt} − 1).  Given both ends of an interval of length h, X − E[X | ends] is
+    e^{−λt} times a Brownian bridge on [0, S], S = σ² (e^{2λh} − 1), so
+    P(sup |X − E[X | ends]| >= z sqrt(S)) <= 2 exp(−2 z²).  The midpoint given the ends is
+    Gaussian with mean ρ_{h/2} (x_a + x_b)/(1 + ρ_h) and variance σ² (1 − 2 ρ_{h/2}² /(1 + ρ_h)),
+    ρ_τ = e^{−λτ}; it is independent of everything outside the interval (Markov property).
+    """
+    h = dt * 2.0 ** np.arange(levels + 1)
+    rho_half, rho_full = np.exp(-0.5 * rate * h), np.exp(-rate * h)
+    gain = rho_half / (1.0 + rho_full)
+    sd = sigma * np.sqrt(np.maximum(1.0 - 2.0 * rho_half * gain, 0.0))
+    fluct = z * sigma * np.sqrt(np.expm1(2.0 * rate * h))
+    u = np.linspace(0.0, 1.0, 2001)
+    x = rate * h[:, None]
+    # E[X(a + s h) | ends] = (sinh(x(1 − s)) x_a + sinh(xs) x_b)/sinh(x), x = λh; sinh is convex
+    # on x >= 0, so 0 <= s − sinh(xs)/sinh(x); its maximum, sampled densely and padded by the
+    # grid step times the slope bound max(1, x coth x − 1), bounds both coefficients' deviation
+    slope = np.maximum(1.0, x[:, 0] / np.tanh(x[:, 0]) - 1.0)
+    dev = np.max(u - np.sinh(x * u) / np.sinh(x), axis=1) + (u[1] - u[0]) * slope
+    return _Bridge(sigma=sigma, rate=rate, levels=levels, steps=h, mid_gain=gain, mid_sd=sd,
+                   fluct=fluct, mean_dev=dev)
+
+
+def _spiral_rates(sp, theta):
+    """ω = dθ/dt and the nominal acceleration γ² κ at θ; both decrease along the spiral."""
+    t2 = theta * theta
+    q = np.sqrt(t2 + 1.0)
+    omega = sp.speed / (sp.a * q)
+    return omega, (sp.speed ** 2 / sp.a) * (t2 + 2.0) / (q * q * q)
+
+
+def _hsm_excluded(plan, br, level, t_a, th_a, ax, ay, bx, by, ja, jb, dj, rates=None):
+    """Whether the dt-sampled path inside an interval of level ``level`` provably misses R_d.
+
+    Beam − target is c(t) + R(θ(t)) e(t), c(t) = nominal(t) + R(θ(t)) L(t) − target(t) with L
+    the linear interpolation of the jitter vector between the ends and e = jitter − L.  The
+    piecewise-linear path through the dt samples stays within (h² + dt²)/8 · max|c''| + max|e|
+    of the chord [a, b] (interpolation error of a C² curve, for the coarse and the dt chords);
+    |c''| <= γ² κ(θ_a) + 2 ω² max|L| + 2 ω |Δj|/h (ω = dθ/dt and the curvature κ decrease along
+    the spiral, |d²θ/dt²| <= ω²/2; the target moves linearly), and
+    |e| <= mean_dev (|j_a| + |j_b|) + sqrt(dof) · fluct except with probability
+    <= 2 dof exp(−2 z²) (`_ou_bridge`).  ``ja``, ``jb``: jitter norms at the ends, ``dj``: norm
+    of their difference; ``rates``: (ω, γ² κ) at θ_a or at any earlier θ (default: at θ_a).
+    """
+    sp = plan.spiral
+    h, dt = br.steps[level], br.steps[0]
+    qx, qy = bx - ax, by - ay
+    qq = qx * qx + qy * qy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.clip(-(ax * qx + ay * qy) / qq, 0.0, 1.0)
+    u[~(qq > 0)] = 0.0
+    mx, my = ax + u * qx, ay + u * qy
+    omega, nom = _spiral_rates(sp, th_a) if rates is None else rates
+    curv = nom + 2.0 * omega * (omega * np.maximum(ja, jb) + dj / h)
+    reach = plan.thresholds.detection_radius + (h * h + dt * dt) / 8.0 * curv + \
+        br.mean_dev[level] * (ja + jb) + math.sqrt(plan.dof) * br.fluct[level]
+    # an interval reaching past the scan end is never excluded (θ(t) stops there: c is not C²)
+    return (mx * mx + my * my > reach * reach) & (t_a + h <= plan.t_end)
+
+
+def _ou_blocks(br, start, n_top, n_dof, rng):
+    """OU jitter (n_dof axes) at start + i·H, i = 0 … n_top, of consecutive blocks (B, K).
+
+    The exact Markov recursion x' = ρ x + σ sqrt(1 − ρ²) ξ over every step: within the blocks
+    (step H) it runs column by column over all blocks at once, over the gap between blocks
+    track by track.  Blocks must not overlap (gaps >= 0).
+    """
+    sigma, rate, big = br.sigma, br.rate, br.steps[br.levels]
+    b, k = start.shape
+    z = rng.standard_normal((n_dof, b, k, n_top + 1))
+    rho = math.exp(-rate * big)
+    kick = sigma * math.sqrt(-math.expm1(-2.0 * rate * big))
+    # noise part of the block from a zero start: free_i = ρ free_{i−1} + kick ξ_i
+    free = z[..., 1:]
+    free *= kick
+    for i in range(1, n_top):
+        free[..., i] += rho * free[..., i - 1]
+    pw = rho ** np.arange(1, n_top + 1)
+    gap = start[:, 1:] - (start[:, :-1] + n_top * big)
+    rho_g = np.exp(-rate * gap)
+    kick_g = sigma * np.sqrt(-np.expm1(-2.0 * rate * gap)) * z[:, :, 1:, 0]
+    x0 = z[..., 0]
+    x0[:, :, 0] *= sigma
+    for j in range(1, k):
+        x0[:, :, j] = rho_g[:, j - 1] * (pw[-1] * x0[:, :, j - 1] + free[:, :, j - 1, -1]) + \
+            kick_g[:, :, j - 1]
+    free += x0[..., None] * pw                 # x_i = ρ^i x_0 + free_i, in place in z
+    return z
+
+
+def _hsm_tree_bucket(plan, br, p0, vel, t_lo, t_hi, valid, n_samp, rng, *, prune=True,
+                     early_exit=True, aligned=False):
+    """HSM on one bucket with OU jitter: samples every 2^levels dt, bisected where needed.
+
+    The jitter (both axes) is drawn jointly at the coarse times of all tracks, as in
+    `_hsm_bucket`.  Each coarse interval that `_hsm_excluded` cannot rule out is bisected: the
+    midpoint is drawn from the exact OU bridge of its two ends, and the two halves are tested
+    again, down to intervals of dt, where `detection.hsm_first_contact` is applied as on the
+    dense path.  The samples drawn are thus a subset of the dense dt-path with its exact law;
+    the intervals left out miss R_d except with the probability bound of `_hsm_excluded`.
+
+    Early exit: a sample within R_d at time T proves contact at or before T, so intervals
+    starting at or after the earliest such sample of a trial cannot change its hit flag nor its
+    first-contact time and are dropped (the interval ending at T is never excluded: its chord
+    comes within R_d).
+
+    ``prune=False`` refines every interval (the dense path, still with the early exit);
+    ``aligned=True`` draws the midpoint normals of *all* intervals of a level, so that pruned and
+    unpruned runs share one random stream (for tests; it costs the dense path's random numbers).
+    """
+    b, k = valid.shape
+    sp = plan.spiral
+    lv, dt, t_end = br.levels, plan.dt, plan.t_end
+    r2 = plan.thresholds.detection_radius ** 2
+    big = br.steps[lv]
+    n_top = max(1, -(-(n_samp - 1) // (1 << lv)))
+    span = n_top * big + dt
+    idx = np.arange(k)
+    lo = np.where(valid, t_lo, -np.inf)
+    start = np.maximum.accumulate(lo - idx * span, axis=1) + idx * span
+    start = np.where(np.isfinite(start), start, idx * span)  # (rows without a valid track)
+    times = start[:, :, None] + big * np.arange(n_top + 1)
+    flat_t = times.reshape(b, -1)
+    jit = _ou_blocks(br, start, n_top, 2 if plan.dof == 2 else 1, rng)
+    j_r = jit[0].reshape(b, -1)
+    j_t = jit[1].reshape(b, -1) if plan.dof == 2 else np.zeros_like(j_r)
+    theta = _theta_at(plan, times, start).reshape(b, -1)
+    rx, ry = _relative(plan, theta, j_r, j_t, p0, vel, flat_t)
+    shp = (b, k, n_top + 1)
+    # state of a sample: t, θ, j_r, j_t, x, y (beam − target)
+    st = np.stack([times.reshape(shp), theta.reshape(shp), j_r.reshape(shp), j_t.reshape(shp),
+                   rx.reshape(shp), ry.reshape(shp)])
+    t_in = valid[:, :, None] & (st[0] <= t_end)
+    close = t_in & (st[4] * st[4] + st[5] * st[5] < r2)
+    t_star = np.where(close, st[0], np.inf).reshape(b, -1).min(axis=1)
+    if not early_exit:
+        t_star[:] = np.inf
+    act = t_in[..., :-1] & (st[0, ..., :-1] <= t_star[:, None, None])
+    if prune:
+        jn = np.sqrt(st[2] * st[2] + st[3] * st[3])
+        a_, b_ = st[..., :-1], st[..., 1:]
+        dr, dtn = b_[2] - a_[2], b_[3] - a_[3]
+        om, nom = _spiral_rates(sp, st[1, :, :, 0])    # at each block's start: bounds for it
+        act &= ~_hsm_excluded(plan, br, lv, a_[0], a_[1], a_[4], a_[5], b_[4], b_[5],
+                              jn[..., :-1], jn[..., 1:], np.sqrt(dr * dr + dtn * dtn),
+                              rates=(om[..., None], nom[..., None]))
+    lin = np.flatnonzero(act)               # into (b, k, n_top)
+    row, rest = np.divmod(lin, k * n_top)
+    g = rest                                 # interval index within the row at the top level
+    flat = st.reshape(6, -1)
+    base = row * (k * (n_top + 1)) + (rest // n_top) * (n_top + 1) + rest % n_top
+    sa, sb = flat[:, base], flat[:, base + 1]
+    two_dof = plan.dof == 2
+    n_dof = 2 if two_dof else 1
+    for level in range(lv, 0, -1):
+        if aligned:
+            zz = rng.standard_normal((n_dof, b, k * n_top << (lv - level)))[:, row, g]
+        else:
+            zz = rng.standard_normal((n_dof, row.size))
+        gain, sd = br.mid_gain[level], br.mid_sd[level]
+        sm = np.empty_like(sa)
+        tm = sm[0]
+        np.add(sa[0], br.steps[level - 1], out=tm)
+        tc = np.minimum(tm, t_end)
+        thm = theta_at_arc_length(sp.speed * tc, sp.pitch, 0.5 * (sa[1] + sb[1]))
+        sm[1] = thm
+        jrm, jtm = sm[2], sm[3]
+        np.multiply(sa[2] + sb[2], gain, out=jrm)
+        jrm += sd * zz[0]
+        if two_dof:
+            np.multiply(sa[3] + sb[3], gain, out=jtm)
+            jtm += sd * zz[1]
+        else:
+            jtm[:] = 0.0
+        c, s = np.cos(thm), np.sin(thm)
+        rad = sp.a * thm + jrm
+        pr = p0[row]
+        if plan.moving:
+            vr = vel[row]
+            pr = pr + vr * tc[:, None]
+        np.subtract(rad * c - jtm * s, pr[:, 0], out=sm[4])
+        np.subtract(rad * s + jtm * c, pr[:, 1], out=sm[5])
+        hit_m = (tm <= t_end) & (sm[4] * sm[4] + sm[5] * sm[5] < r2)
+        if early_exit and hit_m.any():
+            np.minimum.at(t_star, row[hit_m], tm[hit_m])
+        # children (a, m) then (m, b)
+        row = np.concatenate([row, row])
+        if aligned:
+            g = np.concatenate([2 * g, 2 * g + 1])
+        sa, sb = np.concatenate([sa, sm], axis=1), np.concatenate([sm, sb], axis=1)
+        keep = (sa[0] <= t_star[row]) & (sa[0] <= t_end)   # (halves after the scan's end)
+        if prune and level > 1:
+            ja = np.sqrt(sa[2] * sa[2] + sa[3] * sa[3])
+            jb = np.sqrt(sb[2] * sb[2] + sb[3] * sb[3])
+            dr, dtn = sb[2] - sa[2], sb[3] - sa[3]
+            keep &= ~_hsm_excluded(plan, br, level - 1, sa[0], sa[1], sa[4], sa[5], sb[4], sb[5],
+                                   ja, jb, np.sqrt(dr * dr + dtn * dtn))
+        if not keep.all():
+            sel = np.flatnonzero(keep)
+            row, sa, sb = row[sel], sa.take(sel, axis=1), sb.take(sel, axis=1)
+            if aligned:
+                g = g[sel]
+    # intervals of dt: the exact segment test of the dense path (a sample past the scan end is
+    # moved far away and its step dropped, as in `_hsm_bucket`)
+    inside = sb[0] <= t_end
+    hit, t_first = detection.hsm_first_contact(
+        np.stack([sa[4], np.where(inside, sb[4], 1e30)], axis=1), np.stack([sa[5], sb[5]], axis=1),
+        np.stack([sa[0], sb[0]], axis=1), plan.thresholds.detection_radius, inside[:, None])
+    t_det = np.full(b, np.inf)
+    np.minimum.at(t_det, row[hit], t_first[hit])
+    found = np.isfinite(t_det)
+    return found, np.where(found, t_det, np.nan)
 
 
 def _nlpm_bucket(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
@@ -654,6 +920,25 @@ def _lim_chunk(plan, p0, vel, theta, rng):
     return hit, np.where(hit, t_first, np.nan)
 
 
+#: Buckets of fewer trials are merged into the next larger size (HSM): a bucket costs a fixed
+#: ~1 ms of Python and numpy call overhead, which dominated the few-trial buckets of the tail.
+MIN_BUCKET_ROWS = 64
+
+
+def _merge_small_buckets(size):
+    """Raise the sizes of buckets with fewer than MIN_BUCKET_ROWS trials to the next size."""
+    size = size.copy()
+    vals, counts = np.unique(size, return_counts=True)
+    carry = 0
+    for i in range(len(vals) - 1):
+        carry += counts[i]
+        if carry < MIN_BUCKET_ROWS:
+            size[size == vals[i]] = vals[i + 1]
+        else:
+            carry = 0
+    return size
+
+
 def _simulate_inside(plan: _Plan, p0, u, rng):
     """Detection flags and times for targets inside the scan (B trials)."""
     b = p0.shape[0]
@@ -685,6 +970,8 @@ def _simulate_inside(plan: _Plan, p0, u, rng):
         need = np.where(valid, i_hi - i_lo + 1, 0).max(axis=1)
     n_valid = valid.sum(axis=1)
     size = _ladder(need)
+    if plan.model == "hsm":
+        size = _merge_small_buckets(size)
     for s in np.unique(size):
         rows = np.flatnonzero(size == s)
         kb = max(int(n_valid[rows].max()), 1)

@@ -271,7 +271,8 @@ SMALL = dict(sigma_uc=450.0, track_pitch=300.0)
     dict(model="nlpm", dof=1, psd_shape="blwgn", f_cut=0.5, level_kind="rms", rms=60.0,
          drift_per_rev=40.0),
     dict(model="nlpm", dof=2, psd_shape="lorentz", f_rolloff=0.05, level_kind="rms", rms=50.0),
-], ids=["hsm-2dof", "lim-1dof", "nlpm-1dof-drift", "nlpm-2dof-lorentz"])
+    dict(model="hsm", dof=2, psd_shape="lorentz", f_rolloff=0.05, level_kind="rms", rms=50.0),
+], ids=["hsm-2dof", "lim-1dof", "nlpm-1dof-drift", "nlpm-2dof-lorentz", "hsm-2dof-lorentz"])
 def test_engine_agrees_with_reference(kw):
     from linkacq import reference
 
@@ -311,3 +312,124 @@ def test_fixed_ecrit_equals_fixed_rd_at_the_equivalent_radius(model):
     a = mc.run(ecrit, 600, seed=4, executor="serial")
     b = mc.run(fixed, 600, seed=4, executor="serial")
     assert (a.failures, a.detected, a.outside_scan) == (b.failures, b.detected, b.outside_scan)
+
+
+# --- HSM with OU jitter: bridge refinement and early exit -----------------------------------
+def _bm2(**kw):
+    base = dict(model="hsm", dof=2, psd_shape="lorentz", lsd=math.sqrt(160.0), sided="two",
+                f_rolloff=1.0)
+    return preset("M2", **{**base, **kw})
+
+
+def _inside_targets(sc, n, seed):
+    plan = mc._plan(sc)
+    rng = np.random.default_rng(seed)
+    p0 = rng.standard_normal((n, 2)) * sc.sigma_uc
+    p0 = p0[np.hypot(*p0.T) <= plan.spiral.r_max]
+    return plan, p0, rng.random(len(p0))
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(dof=1), dict(drift_per_rev=10.0),
+                                dict(sigma_uc=60.0)],
+                         ids=["bm2", "1dof", "drift", "near-centre"])
+def test_hsm_pruning_and_early_exit_change_nothing_on_one_stream(kw, monkeypatch):
+    """With the midpoint normals drawn for every interval (aligned stream), skipping the
+    intervals the bound rules out and those after a known contact gives the same hit flags and
+    first-contact times as refining the whole dt-path."""
+    sc = _bm2(**kw)
+    plan, p0, u = _inside_targets(sc, 1500, 3)
+    assert mc._ou_bridge(plan) is not None
+    orig = mc._hsm_tree_bucket
+    out = {}
+    for fast in (True, False):
+        monkeypatch.setattr(mc, "_hsm_tree_bucket", lambda *a, fast=fast, **k: orig(
+            *a, prune=fast, early_exit=fast, aligned=True))
+        out[fast] = mc._simulate_inside(plan, p0, u, np.random.default_rng(9))
+    (h1, t1), (h0, t0) = out[True], out[False]
+    assert 0.02 < 1 - h0.mean() < 0.98
+    assert np.array_equal(h1, h0)
+    np.testing.assert_allclose(t1[h1], t0[h0], rtol=0, atol=1e-12)
+
+
+def test_ou_bridge_midpoint_has_the_ou_law():
+    """Midpoint mean gain and sd reproduce the OU covariance exactly at every level."""
+    plan = mc._plan(_bm2())
+    br = mc._ou_bridge(plan)
+    var = br.sigma ** 2
+    for h, g, sd in zip(br.steps, br.mid_gain, br.mid_sd):
+        c_half, c_full = var * math.exp(-br.rate * h / 2), var * math.exp(-br.rate * h)
+        assert math.isclose(g * (var + c_full), c_half, rel_tol=1e-13)       # Cov(m, x_a)
+        assert math.isclose(g * g * 2 * (var + c_full) + sd * sd, var, rel_tol=1e-12)  # Var(m)
+    # the neglected probability per unrefined interval is negligible
+    assert 2 * plan.dof * math.exp(-2 * mc.HSM_BRIDGE_Z ** 2) < 1e-15
+
+
+def test_hsm_exclusion_bound_is_not_vacuous(monkeypatch):
+    """With a far too small bridge allowance (z = 0.3) pruning does lose contacts: the
+    aligned-stream comparison above is sensitive to a wrong bound."""
+    sc = _bm2()
+    plan, p0, u = _inside_targets(sc, 1500, 4)
+    orig_bridge, orig = mc._ou_bridge, mc._hsm_tree_bucket
+    out = {}
+    for fast in (True, False):
+        monkeypatch.setattr(mc, "_ou_bridge", lambda p, fast=fast: orig_bridge(
+            p, z=0.3 if fast else mc.HSM_BRIDGE_Z))
+        monkeypatch.setattr(mc, "_hsm_tree_bucket", lambda *a, fast=fast, **k: orig(
+            *a, prune=fast, early_exit=fast, aligned=True))
+        out[fast] = mc._simulate_inside(plan, p0, u, np.random.default_rng(9))
+    assert (out[True][0] != out[False][0]).sum() > 0
+
+
+def test_hsm_bridge_engine_agrees_with_dense_path(monkeypatch):
+    """BM2: the refined engine and the dense dt-path engine (independent streams) agree
+    within the trial-count interval, for P_fail and the mean detection time."""
+    sc = _bm2()
+    n = 12000
+    a = run(sc, n, 21)
+    monkeypatch.setattr(mc, "_ou_bridge", lambda plan, **k: None)
+    b = run(sc, n, 22)
+    ok, tol = agree(a.p_fail, a.inside, b.p_fail, b.inside)
+    assert ok, (a.p_fail, b.p_fail, tol)
+    assert 0.1 < a.p_fail < 0.25
+    sd = math.sqrt(0.5 * (np.var(a.detection_times) + np.var(b.detection_times)))
+    assert abs(a.detection_time_mean - b.detection_time_mean) <= 4 * sd * math.sqrt(
+        1 / a.detected + 1 / b.detected)
+
+
+def test_ou_blocks_have_the_ou_covariance():
+    """The coarse OU samples of consecutive blocks (within-block filter, recursion over the
+    gaps) have covariance σ² exp(−λ|Δt|) within sampling error (n = 40000 rows)."""
+    br = mc._ou_bridge(mc._plan(_bm2()))
+    n, k, n_top = 40000, 3, 3
+    span = n_top * br.steps[-1]
+    start = np.array([0.0, span + 0.01, 2 * span + 0.25])[None, :].repeat(n, axis=0)
+    x = mc._ou_blocks(br, start, n_top, 2, np.random.default_rng(2))
+    assert x.shape == (2, n, k, n_top + 1)
+    t = (start[0][:, None] + br.steps[-1] * np.arange(n_top + 1)).ravel()
+    want = br.sigma ** 2 * np.exp(-br.rate * np.abs(t[:, None] - t[None, :]))
+    for axis in range(2):
+        got = np.cov(x[axis].reshape(n, -1), rowvar=False)
+        np.testing.assert_allclose(got, want, rtol=0, atol=5 * br.sigma ** 2 * math.sqrt(2 / n))
+    cross = np.mean(x[0].reshape(n, -1) * x[1].reshape(n, -1))
+    assert abs(cross) < 5 * br.sigma ** 2 / math.sqrt(n)
+
+
+def test_hsm_bridge_tests_no_sample_after_the_scan_end(monkeypatch):
+    """Targets near R_max: the dt-intervals handed to the exact segment test never start after
+    t_end, and those reaching past it have their step dropped (as on the dense path)."""
+    sc = _bm2(scan_radius=320.0)
+    plan, p0, u = _inside_targets(sc, 1000, 5)
+    seen = []
+    orig = mc.detection.hsm_first_contact
+
+    def spy(rx, ry, times, radius, valid=None):
+        seen.append((times.copy(), valid.copy()))
+        return orig(rx, ry, times, radius, valid)
+
+    monkeypatch.setattr(mc.detection, "hsm_first_contact", spy)
+    mc._simulate_inside(plan, p0, u, np.random.default_rng(1))
+    times = np.concatenate([t for t, _ in seen])
+    valid = np.concatenate([v for _, v in seen])[:, 0]
+    assert np.all(times[:, 0] <= plan.t_end)
+    assert np.any(times[:, 1] > plan.t_end)       # the case occurs
+    assert not np.any(valid & (times[:, 1] > plan.t_end))
