@@ -65,6 +65,18 @@ are sampled independently and summed, which is exact for a sum of independent pr
   BLWGN 0.25 Hz, 5.0e-6 at ``16 n_c`` for twice the lattice work; see the tests
   and ``benchmarks/bench_noise.py``).
 
+  BLWGN (all band-limited components flat up to one ``f_c``, and ``Δ = Δ_N/p`` with the
+  Nyquist step ``Δ_N = 1/(2 f_c)``, ``p >= 2`` an integer; q = 4 gives p = 2) needs no
+  embedding at all: its Nyquist samples ``ξ_i = x(iΔ_N)`` are i.i.d. N(0, σ²) (zeros of the
+  sinc covariance) and ``x(t) = Σ_i ξ_i sinc(t/Δ_N − i)`` exactly (Shannon).  A row draws the
+  ``ξ`` over its span plus ``NYQUIST_PAD`` on each side; the lattice values of phase
+  ``r/p`` are their linear convolution with ``sinc(· + r/p)`` (real FFT, no truncation), and
+  the infinitely many sources beyond both ends enter through a pivoted-Cholesky factor of
+  their (closed-form, digamma) covariance, of rank ~15, truncated where the neglected
+  variance is <= ``NYQUIST_TAIL_TOL`` = 1e-14 σ² (recorded in ``embedding_error``).  Cost:
+  ``n_c/p + 2·pad + 2·rank`` normals per row instead of ``M`` ≈ 8 n_c, and the lattice
+  covariance is exact to ~1e-15 σ² instead of the circulant's ~1e-5.
+
   Cost per row: O(M log M) for the FFT, ``M`` growing linearly with the row's span (gaps
   included) with a small constant (``Δ`` is 1 s for ``f_max = 0.25 Hz``), plus O(2K n) for the
   interpolation.  Rows whose times lie on the ``dt_hint`` grid (the Monte Carlo's) take only
@@ -85,6 +97,11 @@ from scipy import fft as sfft
 from scipy import special
 
 from .spectra import BLWGN, Lorentzian, PowerLaw, Spectrum, SumSpectrum, TabulatedSpectrum
+
+#: Nyquist construction (BLWGN): sources drawn beyond each end of a row's lattice span
+#: [Nyquist steps], and the largest neglected variance of the tail sources beyond them [σ²].
+NYQUIST_PAD = 8
+NYQUIST_TAIL_TOL = 1e-14
 
 __all__ = [
     "timmer_koenig",
@@ -326,6 +343,9 @@ class JitterSampler:
         self._band_cov = None
         self._grid_unit: float | None = None
         self._grid_phases = 1
+        self._nyq: Dict[str, Any] | None = None
+        self._nyq_plans: Dict[int, Tuple[int, int, np.ndarray]] = {}
+        self.tail_error = 0.0
         if band:
             f_max = max(c.f_max for c in band)
             step = 1.0 / (q * f_max)
@@ -347,6 +367,7 @@ class JitterSampler:
                     break
             self.half_width = k
             self._beta = self._beta_coef * k
+            self._nyq = self._nyquist_setup(band, step)
             self.interpolation_error = 2.0 * eps + eps * eps
             u0 = np.linspace(0.0, 1.0, 65)[:-1, None] - np.arange(-k + 1, k + 1)
             self.lebesgue_constant = float(np.max(np.sum(np.abs(_kernel(u0, k, self._beta)), axis=1)))
@@ -379,8 +400,136 @@ class JitterSampler:
         self._embeddings[n_c] = out
         return out
 
+    # -- BLWGN: i.i.d. Nyquist samples, sinc-interpolated to the lattice ----------------------
+    def _nyquist_setup(self, band: List[Spectrum], step: float) -> Dict[str, Any] | None:
+        """Parameters of the Nyquist construction, or ``None`` where it does not apply.
+
+        Applies when every band-limited component is a BLWGN of one cut-off ``f_c`` and the
+        lattice step is ``Δ = Δ_N / p`` for an integer ``p >= 2`` (``Δ_N = 1/(2 f_c)``).
+        """
+        if not all(isinstance(c, BLWGN) for c in band):
+            return None
+        f_c = band[0].f_cut
+        if any(c.f_cut != f_c for c in band):
+            return None
+        p = 1.0 / (2.0 * f_c * step)
+        if abs(p - round(p)) > 1e-9 * p or round(p) < 2:
+            return None
+        return {"p": int(round(p)), "pad": NYQUIST_PAD, "sigma": math.sqrt(self.variance
+                - sum(s * s for s, _ in self._ou)), "tail": np.zeros((0, 0)), "tail_n": 0}
+
+    def _nyquist_tail(self, n_pts: int) -> np.ndarray:
+        """Low-rank factor ``U`` (rows ``k = 0 … n_pts−1``) of the one-sided tail covariance.
+
+        The sources beyond the drawn ones, ``ξ_{−P−n}``, ``n >= 1``, contribute at lattice point
+        ``k`` (Nyquist position ``x = P + k/p`` from the first missing source)
+        ``Σ_n ξ sinc(x + n)``, whose covariance (σ = 1) is
+        ``sin(πx) sin(πy)/π² · Σ_{n>=1} 1/((x+n)(y+n)) = sin(πx) sin(πy)/π² · (ψ(1+x) − ψ(1+y))/(x − y)``
+        (``ψ'(1+x)`` on the diagonal).  Pivoted Cholesky until the largest residual variance is
+        <= ``NYQUIST_TAIL_TOL``: the neglected part is a PSD matrix whose entries are at most that.
+        The factor of a longer table restricted to its first rows factors the shorter one too.
+        """
+        nyq = self._nyq
+        if nyq["tail_n"] >= n_pts:
+            return nyq["tail"]
+        n_pts = max(int(n_pts), 2 * nyq["tail_n"], 1024)
+        p, pad = nyq["p"], nyq["pad"]
+        k = np.arange(n_pts)
+        x = pad + k / p
+        # sin(πx) from the integer phase: exactly 0 on the Nyquist points
+        s = np.sin(np.pi * (k % p) / p) * np.where(((k // p) + pad) % 2, -1.0, 1.0) / np.pi
+        psi = special.psi(1.0 + x)
+        res = s * s * special.polygamma(1, 1.0 + x)
+        cols: List[np.ndarray] = []
+        u = np.zeros((n_pts, 0))
+        while res.max() > NYQUIST_TAIL_TOL and len(cols) < 200:
+            j = int(np.argmax(res))
+            with np.errstate(invalid="ignore", divide="ignore"):
+                h = (psi - psi[j]) / (x - x[j])
+            h[j] = float(special.polygamma(1, 1.0 + x[j]))
+            col = (s * s[j] * h - u @ u[j]) / math.sqrt(res[j])
+            cols.append(col)
+            u = np.column_stack(cols)
+            res = res - col * col
+            res[j] = 0.0
+        nyq["tail"], nyq["tail_n"] = u, n_pts
+        # two independent tails; recorded as the lattice covariance error (embedding_error)
+        self.tail_error = max(self.tail_error, 2.0 * float(max(res.max(), 0.0)))
+        self.embedding_error = max(self.embedding_error, self.tail_error)
+        return u
+
+    def _nyquist_plan(self, n_c: int) -> Tuple[int, int, np.ndarray]:
+        """``(N, L, Ĝ)`` for lattice rows of ``n_c`` points: sources ``ξ_i``, ``i = −P … N+P``,
+        FFT length ``L`` and the transforms of the sinc kernels of the phases ``r = 1 … p−1``."""
+        if n_c in self._nyq_plans:
+            return self._nyq_plans[n_c]
+        p, pad = self._nyq["p"], self._nyq["pad"]
+        n = -(-(n_c - 1) // p)                             # Nyquist span of the row
+        n_src = n + 2 * pad + 1
+        d0, d1 = n + 2 * pad, n + pad                      # kernel lags d = c − a ∈ [−d0, d1]
+        # only outputs whose lags c − a stay in [−d0, d1] are read: no wrap-around there
+        length = sfft.next_fast_len(max(n_src, d0 + d1 + 1), real=True)
+        d = np.arange(-d0, d1 + 1)
+        ker = np.zeros((p - 1, length))
+        for r in range(1, p):
+            ker[r - 1, :d.size] = np.sinc(d + r / p)
+        g_hat = sfft.rfft(ker, axis=-1)
+        self._nyquist_tail(p * n + 1)
+        out = (n, length, g_hat)
+        self._nyq_plans[n_c] = out
+        return out
+
+    def _coarse_nyquist(self, n_rows: int, n_c: int, rng: np.random.Generator) -> np.ndarray:
+        """``(n_rows, n_c)`` lattice samples of a BLWGN from i.i.d. Nyquist samples.
+
+        ``x(t) = Σ_i ξ_i sinc(t/Δ_N − i)`` with i.i.d. ``ξ_i ~ N(0, σ²)`` is exactly the BLWGN
+        (Shannon; the Nyquist samples of a flat band are uncorrelated).  Lattice point ``k`` sits
+        at ``k/p`` Nyquist steps: phase 0 is a source itself, phases ``r >= 1`` are the linear
+        convolution of the drawn sources (``i = −P … N+P``) with ``sinc(· + r/p)`` (one real FFT
+        per row and phase, no truncation), plus the sources beyond both ends drawn through
+        their rank-r tail factor (:meth:`_nyquist_tail`).  Normals per row: ``n_c/p + 2P + 1 + 2r``.
+        """
+        p, pad, sigma = self._nyq["p"], self._nyq["pad"], self._nyq["sigma"]
+        n, length, g_hat = self._nyquist_plan(n_c)
+        u = self._nyq["tail"]
+        rank = u.shape[1]
+        n_src = n + 2 * pad + 1
+        z = rng.standard_normal((n_rows, n_src + 2 * rank))
+        xi = z[:, :n_src]
+        out = np.empty((n_rows, p * (n + 1)))
+        full = out.reshape(n_rows, n + 1, p)
+        full[:, :, 0] = xi[:, pad:pad + n + 1]
+        if p > 1:
+            xi_hat = sfft.rfft(xi, n=length, axis=-1, workers=1)
+            d0 = n + 2 * pad
+            for r in range(1, p):
+                conv = sfft.irfft(xi_hat * g_hat[r - 1], n=length, axis=-1, workers=1)
+                full[:, :, r] = conv[:, d0 + pad:d0 + pad + n + 1]
+        k = np.arange(n_c)
+        left = z[:, n_src:n_src + rank] @ u[k].T            # sources i < −P
+        right = z[:, n_src + rank:] @ u[p * n - k].T         # sources i > N + P
+        res = out[:, :n_c]
+        res += left
+        res += right
+        res *= sigma
+        return np.ascontiguousarray(res)
+
+    def _nyquist_lattice_cov(self, n_c: int) -> np.ndarray:
+        """Covariance [µrad²] of the ``n_c`` lattice values that :meth:`_coarse_nyquist` realises."""
+        p, pad, sigma = self._nyq["p"], self._nyq["pad"], self._nyq["sigma"]
+        n, _, _ = self._nyquist_plan(n_c)
+        u = self._nyq["tail"]
+        k = np.arange(n_c)
+        a = np.sinc(k[:, None] / p - np.arange(-pad, n + pad + 1)[None, :])
+        a[k % p == 0] = 0.0
+        a[k % p == 0, pad + k[k % p == 0] // p] = 1.0      # phase 0: the source itself
+        ul, ur = u[k], u[p * n - k]
+        return sigma * sigma * (a @ a.T + ul @ ul.T + ur @ ur.T)
+
     def _coarse(self, n_rows: int, n_c: int, rng: np.random.Generator) -> np.ndarray:
         """``(n_rows, n_c)`` exact lattice samples (two rows per complex FFT)."""
+        if self._nyq is not None:
+            return self._coarse_nyquist(n_rows, n_c, rng)
         amp, neg = self._embedding(n_c)
         self.embedding_error = max(self.embedding_error, neg)
         m = amp.size
@@ -633,15 +782,18 @@ class JitterSampler:
         j0 = np.floor(s).astype(np.int64)
         lo = j0[0] - k_half + 1
         n_c = _bucket(int(j0[-1] - lo) + k_half + 2)      # the lattice sample() uses
-        amp, neg = self._embedding(n_c)
-        self.embedding_error = max(self.embedding_error, neg)
-        lag_cov = sfft.ifft(amp ** 2 * amp.size).real[:n_c]      # realised c_k after clipping
+        if self._nyq is not None:
+            toep = self._nyquist_lattice_cov(n_c)
+        else:
+            amp, neg = self._embedding(n_c)
+            self.embedding_error = max(self.embedding_error, neg)
+            lag_cov = sfft.ifft(amp ** 2 * amp.size).real[:n_c]      # realised c_k after clipping
+            toep = lag_cov[np.abs(np.arange(n_c)[:, None] - np.arange(n_c)[None, :])]
         taps = np.arange(-k_half + 1, k_half + 1)
         idx = (j0 - lo)[:, None] + taps[None, :]
         wts = _kernel(s[:, None] - (j0[:, None] + taps[None, :]), k_half, self._beta)
         weights = np.zeros((t.size, n_c))
         np.add.at(weights, (np.repeat(np.arange(t.size), taps.size), idx.ravel()), wts.ravel())
-        toep = lag_cov[np.abs(np.arange(n_c)[:, None] - np.arange(n_c)[None, :])]
         return cov + weights @ toep @ weights.T
 
 

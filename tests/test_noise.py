@@ -115,11 +115,52 @@ def test_sampler_implied_covariance(sp):
     # bound = interpolation bound + clipped embedding share + 1e-6 (spectra's numerical C)
     assert err <= js.interpolation_error + js.lebesgue_constant**2 * js.embedding_error + 2e-6
     if isinstance(sp, BLWGN):
-        # a PSD with a jump: Gibbs ripples of the circulant, ~1/M (documented limitation;
-        # measured 4.1e-5 at M = 4096 for this 120-s span)
-        assert js.embedding_error < 1e-4
+        # BLWGN: i.i.d. Nyquist samples + exact sinc convolution, no circulant embedding; the
+        # only lattice error is the truncated rank of the far-source tails (NYQUIST_TAIL_TOL)
+        assert js._nyq is not None
+        assert js.embedding_error <= 2 * noise.NYQUIST_TAIL_TOL
+        assert err <= 1e-9
     else:
         assert js.embedding_error < 1e-6
+
+
+@pytest.mark.parametrize("p", [2, 3])
+def test_nyquist_lattice_is_the_sinc_series(p):
+    """BLWGN lattice values are Σ_i ξ_i sinc(k/p − i) over ALL sources: the drawn ones by FFT
+    convolution (compared with the direct sum on the same normals), the ones beyond both ends
+    through the tail factor (its variance compared with a direct sum over 2·10^5 sources)."""
+    sp = BLWGN(1.0, 0.25, sided="one")
+    js = noise.JitterSampler(sp, oversampling=2 * p)
+    assert js._nyq is not None and js._nyq["p"] == p
+    n_c = 90
+    got = js._coarse(3, n_c, np.random.default_rng(5)) / math.sqrt(js.variance)
+    n, _, _ = js._nyquist_plan(n_c)
+    pad, tail = js._nyq["pad"], js._nyq["tail"]
+    rank = tail.shape[1]
+    n_src = n + 2 * pad + 1
+    z = np.random.default_rng(5).standard_normal((3, n_src + 2 * rank))   # the same normals
+    k = np.arange(n_c)
+    a = np.sinc(k[:, None] / p - np.arange(-pad, n + pad + 1)[None, :])
+    want = (z[:, :n_src] @ a.T + z[:, n_src:n_src + rank] @ tail[k].T
+            + z[:, n_src + rank:] @ tail[p * n - k].T)
+    assert np.max(np.abs(got - want)) < 1e-12
+    far = np.arange(1, 200001)
+    x = pad + k / p
+    direct = np.sum(np.sinc(x[:, None] + far[None, :]) ** 2, axis=1)
+    direct += np.sin(np.pi * x) ** 2 / (np.pi**2 * (x + far[-1] + 0.5))   # remainder
+    assert np.max(np.abs(np.sum(tail[k] ** 2, axis=1) - direct)) < 1e-10
+
+
+def test_nyquist_lattice_empirical_covariance():
+    sp = BLWGN(1.0, 0.25, sided="one")
+    js = noise.JitterSampler(sp)
+    n, n_c = 20000, 64
+    x = js._coarse(n, n_c, np.random.default_rng(9)) / math.sqrt(js.variance)
+    emp = x.T @ x / n
+    k = np.arange(n_c)
+    c = np.sinc(0.5 * (k[:, None] - k[None, :]))
+    se = _cov_se(1.0, 1.0, c, n)
+    assert np.all(np.abs(emp - c) < K_SE * se)
 
 
 def test_sampler_ou_exact_at_irregular_times():
