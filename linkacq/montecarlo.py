@@ -86,6 +86,15 @@ INTERP_TOL = 0.03
 MOTION_TOL = 0.25
 #: Fewest Simpson intervals per NLPM window.
 MIN_STEPS_PER_WINDOW = 4
+#: NLPM window screening (BLWGN jitter, see `_nlpm_screened`): a window's Simpson nodes are
+#: simulated only where the beam can come within the reach d* given the jitter's lattice values;
+#: the deviation of the jitter from their linear interpolation is bounded at each node except
+#: with probability <= SCREEN_NODE_PROB (Gaussian tail), so a screened-out window detects with
+#: at most that probability per node (bound per trial: `_Plan.screen_bound`).
+SCREEN_NODE_PROB = 1e-16
+#: Switch of the screening (off: every window of the screened path is simulated; the tests
+#: compare both on the same random stream).
+NLPM_SCREEN = True
 #: Growth factor of the bucket size ladder (block lengths are rounded up to it).
 _BUCKET_RATIO = 2.0 ** (1.0 / 3.0)
 _Z95 = 1.959963984540054
@@ -329,7 +338,46 @@ class _Plan:
 
         if self.sigma == 0:
             return 0.0
-        return float(self.n_tracks * 2.0 * ndtr(-TAIL_SIGMA))
+        return float(self.n_tracks * 2.0 * ndtr(-TAIL_SIGMA)) + self.screen_bound
+
+    @functools.cached_property
+    def screen(self):
+        """NLPM window screening parameters, or None where the screened path does not apply.
+
+        Applies to band-limited jitter on the exact Nyquist lattice (BLWGN, see
+        :mod:`linkacq.noise`) whose step divides T_int.  ``margin`` ρ bounds the 2-D deviation
+        of the jitter from the linear interpolation of its lattice values at a node except with
+        probability ``exp(−ρ²/(2 v)) = SCREEN_NODE_PROB``, v the largest variance of that
+        deviation per axis (the two axes are independent; χ²₂ tail).
+        """
+        js = self.sampler
+        if self.model != "nlpm" or js is None or not js.lattice_only or js._nyq is None:
+            return None
+        t_int = self.thresholds.integration_time
+        n_t = t_int / js.step
+        if abs(n_t - round(n_t)) > 1e-9 * n_t or round(n_t) < 1:
+            return None
+        k = js.half_width
+        taps = np.arange(-k + 1, k + 1)
+        a = np.linspace(0.0, 1.0, 401)
+        w = js.kernel_weights(a)                            # (401, 2K)
+        w[:, k - 1] -= 1.0 - a                              # minus the linear interpolant
+        w[:, k] -= a
+        lag = np.abs(taps[:, None] - taps[None, :]) * js.step
+        cov = np.asarray(self.spectrum.autocovariance(lag), float)
+        v = np.einsum("ai,ij,aj->a", w, cov, w)
+        v_max = 1.05 * float(v.max()) + 1e-12 * js.variance  # grid of a smooth function: +5 %
+        margin = math.sqrt(2.0 * v_max * math.log(1.0 / SCREEN_NODE_PROB))
+        return {"n_t": int(round(n_t)), "margin": margin, "v_max": v_max}
+
+    @property
+    def screen_bound(self) -> float:
+        """Bound on the change of P_fail per trial by the NLPM window screening."""
+        if self.screen is None or not NLPM_SCREEN:
+            return 0.0
+        t_int = self.thresholds.integration_time
+        windows = 2.0 * self.disk / (self.spiral.speed * t_int) + 2.0
+        return float(self.n_tracks * windows * (self.steps_per_window + 1) * SCREEN_NODE_PROB)
 
     @functools.cached_property
     def sampler(self):
@@ -559,6 +607,8 @@ def _hsm_bucket(plan, p0, vel, t_lo, t_hi, valid, n_samp, rng):
 
 
 def _nlpm_bucket(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
+    if plan.screen is not None:
+        return _nlpm_screened(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng)
     b, k = valid.shape
     m = plan.steps_per_window
     t_int = plan.thresholds.integration_time
@@ -582,6 +632,151 @@ def _nlpm_bucket(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
     ends = t0[:, None, None] + (win + 1) * t_int
     t_first = np.where(det, ends, np.inf).reshape(b, -1).min(axis=1)
     return hit, np.where(hit, t_first, np.nan)
+
+
+def _theta_near(plan: _Plan, times, t_ref, th_ref):
+    """Nominal θ at ``times`` Newton-started from a nearby known ``θ(t_ref)`` (broadcast)."""
+    sp = plan.spiral
+    rate = sp.angular_rate(th_ref)
+    accel = -0.5 * rate * rate * th_ref / (1.0 + th_ref * th_ref)
+    tc = np.clip(times, 0.0, plan.t_end)
+    tau = tc - t_ref
+    guess = np.maximum(th_ref + tau * (rate + accel * tau), 0.0)
+    return theta_at_arc_length(sp.speed * tc, sp.pitch, guess)
+
+
+def _nlpm_screened(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
+    """NLPM on one bucket, simulating the Simpson nodes of the windows that can detect only.
+
+    The jitter of each trial (and axis) is drawn on its lattice (step Δ, T_int = n_t Δ) over
+    the span of its windows (:meth:`~linkacq.noise.JitterSampler.lattice_values`).  A window
+    [t_w, t_w + T_int] is *screened out* when
+
+        D_c − (γ + |v|) T_int/2 − max_j |J_j| − ρ > d*,
+
+    D_c the nominal beam–target distance at the window centre, J_j the 2-D lattice jitter at
+    the n_t + 2 lattice points around the window (the linear interpolant of the lattice values
+    lies in their convex hull, whose largest norm is at a vertex), ρ = ``plan.screen["margin"]``
+    and d* the NLPM reach: at every node the beam is then farther than d* from the target
+    unless the jitter deviates from the linear interpolant by more than ρ there (probability
+    <= ``SCREEN_NODE_PROB`` per node), and a window whose nodes are all beyond d* has a
+    Simpson energy < T_int exp(−2 d*²/w²) = E_crit (positive weights summing to T_int).  The
+    other windows get the exact kernel interpolation of the same lattice at their nodes (the
+    sampler's polyphase weights), so screening changes no result except with that probability.
+    """
+    js = plan.sampler
+    scr = plan.screen
+    b, k = valid.shape
+    m = plan.steps_per_window
+    t_int = plan.thresholds.integration_time
+    n_t, kh = scr["n_t"], js.half_width
+    idx = np.arange(k)
+    lo = np.where(valid, i_lo, -(1 << 60))
+    q = np.maximum.accumulate(lo - idx * n_win, axis=1) + idx * n_win
+    q = np.maximum(q, 0)
+    win = q[:, :, None] + np.arange(n_win)                               # (b, k, W)
+    win_ok = valid[:, :, None] & (win >= i_min[:, None, None]) & (win <= i_max[:, None, None])
+    # window w starts at t0 + w T_int = (j0 + u + w n_t) Δ; row lattice index 0 is at
+    # j0 + w_min n_t − (K − 1), so window w's lattice point at or before its start is a_w
+    s0 = t0 / js.step
+    j0 = np.floor(s0)
+    u = s0 - j0
+    flat_ok = win_ok.reshape(b, -1)
+    flat_w = win.reshape(b, -1)
+    any_ok = flat_ok.any(axis=1)
+    w_min = np.where(any_ok, np.where(flat_ok, flat_w, np.iinfo(np.int64).max).min(axis=1), 0)
+    w_max = np.where(any_ok, np.where(flat_ok, flat_w, -1).max(axis=1), 0)
+    n_lat = (w_max - w_min + 1) * n_t + 2 * kh + 1
+    y_r = js.lattice_values(n_lat, rng)
+    y_t = js.lattice_values(n_lat, rng) if plan.dof == 2 else np.zeros_like(y_r)
+    a_w = np.where(win_ok, (win - w_min[:, None, None]) * n_t + kh - 1, 0)
+    # beam − target at the lattice points of each track's windows: a_q … a_q + W n_t + 1
+    sp = plan.spiral
+    n_pt = n_win * n_t + 2
+    pt = ((q - w_min[:, None]) * n_t + kh - 1)[:, :, None] + np.arange(n_pt)   # (b, k, n_pt)
+    pt = np.clip(pt, 0, y_r.shape[1] - 1).reshape(b, -1)   # (clipped ones: tracks not ok)
+    t_pt = ((j0 + w_min * n_t - kh + 1)[:, None] + pt) * js.step
+    t_pt = t_pt.reshape(b, k, n_pt)
+    th_pt = _theta_at(plan, t_pt, t0[:, None] + q * t_int)
+    g_r = np.take_along_axis(y_r, pt, axis=1).reshape(t_pt.shape)
+    g_t = np.take_along_axis(y_t, pt, axis=1).reshape(t_pt.shape)
+    tt = np.clip(t_pt, 0.0, plan.t_end)
+    c, s = np.cos(th_pt), np.sin(th_pt)
+    rad = sp.a * th_pt + g_r
+    dx = rad * c - g_t * s - (p0[:, 0, None, None] + vel[:, 0, None, None] * tt)
+    dy = rad * s + g_t * c - (p0[:, 1, None, None] + vel[:, 1, None, None] * tt)
+    # per lattice interval: distance of the target to the segment between the two beam
+    # positions, minus what the rotation of the jitter frame (|Y| Δθ) and the curvature of
+    # the nominal path ((Δ²/8) γ² κ(θ), κ decreasing in θ) can add between them
+    ex, ey = dx[..., 1:] - dx[..., :-1], dy[..., 1:] - dy[..., :-1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.clip(-(dx[..., :-1] * ex + dy[..., :-1] * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+    f = np.where(np.isfinite(f), f, 0.0)
+    seg = np.hypot(dx[..., :-1] + f * ex, dy[..., :-1] + f * ey)
+    mag = np.hypot(g_r, g_t)
+    th0 = th_pt[..., :-1]
+    kappa = (th0 * th0 + 2.0) / (sp.a * (1.0 + th0 * th0) ** 1.5)
+    seg -= np.maximum(mag[..., 1:], mag[..., :-1]) * (th_pt[..., 1:] - th0)
+    seg -= (js.step ** 2 / 8.0) * sp.speed ** 2 * kappa
+    # a window spans the n_t + 1 intervals from its lattice point a_w
+    bound = seg[..., 0:n_win * n_t:n_t].copy()
+    for d in range(1, n_t + 1):
+        np.minimum(bound, seg[..., d:d + n_win * n_t:n_t], out=bound)
+    if NLPM_SCREEN:
+        cand = win_ok & (bound - scr["margin"] <= plan.reach)
+    else:
+        cand = win_ok
+    t_ref = t_pt[..., 0:n_win * n_t:n_t]
+    th_ref = th_pt[..., 0:n_win * n_t:n_t]
+    cr, ck, cw = np.nonzero(cand)
+    hit = np.zeros(b, bool)
+    t_first = np.full(b, np.inf)
+    if cr.size:
+        sel = (cr, ck, cw)
+        win_c = win[sel]
+        energy = _screened_energies(plan, p0, vel, t0, u, cr, a_w[sel], win_c, t_ref[sel],
+                                    th_ref[sel], y_r, y_t)
+        det = energy >= plan.thresholds.e_crit
+        hit[cr[det]] = True
+        np.minimum.at(t_first, cr[det], t0[cr[det]] + (win_c[det] + 1) * t_int)
+    return hit, np.where(hit, t_first, np.nan)
+
+
+def _screened_energies(plan, p0, vel, t0, u, cr, a_c, win_c, t_c, th_c, y_r, y_t):
+    """Simpson energies of the candidate windows (rows ``cr``, window indices ``win_c``,
+    lattice offsets ``a_c``, centres ``t_c`` and their ``θ_c``) from the rows' lattices."""
+    js = plan.sampler
+    b = t0.size
+    m = plan.steps_per_window
+    t_int = plan.thresholds.integration_time
+    n_t, kh = plan.screen["n_t"], js.half_width
+    # polyphase weights per row: node i at lattice offset u + i n_t/m from a_c
+    f = u[:, None] + np.arange(m + 1) * (n_t / m)                      # (b, m+1)
+    n_i = np.floor(f).astype(np.int64)
+    wts = js.kernel_weights(f - n_i)                                   # (b, m+1, 2K)
+    width = n_t + 2 * kh + 1
+    w_ext = np.zeros((b, m + 1, width))
+    cols = n_i[:, :, None] + np.arange(2 * kh)                         # tap −K+1 at a_c + n_i − K + 1
+    np.put_along_axis(w_ext, cols, wts, axis=2)
+    w_tr = w_ext.transpose(0, 2, 1)
+    # candidates of a row share its weights: a batched (slots × width) @ (width × m+1)
+    counts = np.bincount(cr, minlength=b)
+    c_max = int(counts.max())
+    pos = cr * c_max + (np.arange(cr.size) - (np.cumsum(counts) - counts)[cr])
+    gather = ((cr * y_r.shape[1] + a_c - kh + 1)[:, None] + np.arange(width)).ravel()
+
+    def interp(y):
+        pad = np.zeros((b * c_max, width))
+        pad[pos] = np.take(y, gather).reshape(-1, width)
+        return np.matmul(pad.reshape(b, c_max, width), w_tr).reshape(b * c_max, m + 1)[pos]
+
+    j_r = interp(y_r)
+    j_t = interp(y_t) if plan.dof == 2 else np.zeros_like(j_r)
+    times = t0[cr, None] + (win_c[:, None] + np.arange(m + 1) / m) * t_int
+    theta = _theta_near(plan, times, t_c[:, None], th_c[:, None])
+    rx, ry = _relative(plan, theta, j_r, j_t, p0[cr], vel[cr], times)
+    inten = detection.gaussian_intensity(rx * rx + ry * ry, plan.thresholds.waist)
+    return (inten @ detection.simpson_weights(m)) * (t_int / (3.0 * m))
 
 
 def _closest_approach(plan, theta, p0, vel):

@@ -474,8 +474,12 @@ class JitterSampler:
         for r in range(1, p):
             ker[r - 1, :d.size] = np.sinc(d + r / p)
         g_hat = sfft.rfft(ker, axis=-1)
-        self._nyquist_tail(p * n + 1)
-        out = (n, length, g_hat)
+        u = self._nyquist_tail(p * n + 1)
+        # tail factors of the points of phase r >= 1, k = p j + r, j = 0 … n (phase 0: none)
+        k = p * np.arange(n + 1)[None, :] + np.arange(1, p)[:, None]          # (p−1, n+1)
+        tails = np.stack([np.concatenate([u[np.minimum(kr, p * n)].T, u[np.maximum(p * n - kr, 0)].T])
+                          for kr in k])                                        # (p−1, 2 rank, n+1)
+        out = (n, length, g_hat, tails)
         self._nyq_plans[n_c] = out
         return out
 
@@ -490,34 +494,26 @@ class JitterSampler:
         their rank-r tail factor (:meth:`_nyquist_tail`).  Normals per row: ``n_c/p + 2P + 1 + 2r``.
         """
         p, pad, sigma = self._nyq["p"], self._nyq["pad"], self._nyq["sigma"]
-        n, length, g_hat = self._nyquist_plan(n_c)
-        u = self._nyq["tail"]
-        rank = u.shape[1]
+        n, length, g_hat, tails = self._nyquist_plan(n_c)
         n_src = n + 2 * pad + 1
-        z = rng.standard_normal((n_rows, n_src + 2 * rank))
+        z = rng.standard_normal((n_rows, n_src + tails.shape[1]))
+        z *= sigma
         xi = z[:, :n_src]
         out = np.empty((n_rows, p * (n + 1)))
         full = out.reshape(n_rows, n + 1, p)
         full[:, :, 0] = xi[:, pad:pad + n + 1]
-        if p > 1:
-            xi_hat = sfft.rfft(xi, n=length, axis=-1, workers=1)
-            d0 = n + 2 * pad
-            for r in range(1, p):
-                conv = sfft.irfft(xi_hat * g_hat[r - 1], n=length, axis=-1, workers=1)
-                full[:, :, r] = conv[:, d0 + pad:d0 + pad + n + 1]
-        k = np.arange(n_c)
-        left = z[:, n_src:n_src + rank] @ u[k].T            # sources i < −P
-        right = z[:, n_src + rank:] @ u[p * n - k].T         # sources i > N + P
-        res = out[:, :n_c]
-        res += left
-        res += right
-        res *= sigma
-        return np.ascontiguousarray(res)
+        xi_hat = sfft.rfft(xi, n=length, axis=-1, workers=1)
+        d0 = n + 2 * pad
+        for r in range(1, p):
+            conv = sfft.irfft(xi_hat * g_hat[r - 1], n=length, axis=-1, workers=1)
+            # + sources i < −P and i > N + P (tail factor)
+            full[:, :, r] = conv[:, d0 + pad:d0 + pad + n + 1] + z[:, n_src:] @ tails[r - 1]
+        return out[:, :n_c]
 
     def _nyquist_lattice_cov(self, n_c: int) -> np.ndarray:
         """Covariance [µrad²] of the ``n_c`` lattice values that :meth:`_coarse_nyquist` realises."""
         p, pad, sigma = self._nyq["p"], self._nyq["pad"], self._nyq["sigma"]
-        n, _, _ = self._nyquist_plan(n_c)
+        n = self._nyquist_plan(n_c)[0]
         u = self._nyq["tail"]
         k = np.arange(n_c)
         a = np.sinc(k[:, None] / p - np.arange(-pad, n + pad + 1)[None, :])
@@ -674,6 +670,51 @@ class JitterSampler:
             vals = np.take_along_axis(coarse[r0:r1], idx.reshape(r1 - r0, -1), axis=1)
             out[r0:r1] = np.einsum("rnk,rnk->rn", w, vals.reshape(w.shape))
         return out
+
+    # -- lattice access (the Monte Carlo's NLPM window screening) -------------------------------
+    @property
+    def lattice_only(self) -> bool:
+        """Whether the process is band-limited only (no OU part): then :meth:`lattice_values`
+        and :meth:`kernel_weights` reproduce :meth:`sample` exactly."""
+        return self._band_cov is not None and not self._ou
+
+    def lattice_values(self, n: Any, rng: np.random.Generator) -> np.ndarray:
+        """Joint lattice values ``x(t_r + kΔ)``, ``k = 0 … n_r − 1``, of independent rows.
+
+        Parameters
+        ----------
+        n : array_like of int, shape (rows,)
+            Lattice points per row (>= 1).
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        ndarray, shape (rows, max n)
+            Row r holds its values in its first ``n_r`` entries (zeros after).  The jitter at
+            any time ``t_r + sΔ`` of row r is ``Σ_j x_j h(s − j)`` (:meth:`kernel_weights`), as
+            :meth:`sample` computes it (same lattice construction and error bounds).
+        """
+        if self._band_cov is None:
+            raise ValueError("lattice_values: no band-limited component")
+        rng = _check_rng(rng)
+        n = np.asarray(n, np.int64)
+        out = np.zeros((n.size, int(n.max()) if n.size else 0))
+        if n.size == 0:
+            return out
+        sizes = _bucket_array(n)
+        for n_c in np.unique(sizes):
+            rows = np.flatnonzero(sizes == n_c)
+            vals = self._coarse(rows.size, int(n_c), rng)
+            w = min(int(n_c), out.shape[1])
+            out[rows, :w] = vals[:, :w]
+        return out
+
+    def kernel_weights(self, frac: Any) -> np.ndarray:
+        """Interpolation weights ``h(φ − j)`` for taps ``j = −K+1 … K`` (last axis) at lattice
+        offsets ``φ ∈ [0, 1)`` (any shape)."""
+        k = self.half_width
+        taps = np.arange(-k + 1, k + 1)
+        return _kernel(np.asarray(frac, float)[..., None] - taps, k, self._beta)
 
     # -- OU part -------------------------------------------------------------------------------
     @staticmethod

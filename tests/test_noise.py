@@ -134,7 +134,7 @@ def test_nyquist_lattice_is_the_sinc_series(p):
     assert js._nyq is not None and js._nyq["p"] == p
     n_c = 90
     got = js._coarse(3, n_c, np.random.default_rng(5)) / math.sqrt(js.variance)
-    n, _, _ = js._nyquist_plan(n_c)
+    n = js._nyquist_plan(n_c)[0]
     pad, tail = js._nyq["pad"], js._nyq["tail"]
     rank = tail.shape[1]
     n_src = n + 2 * pad + 1
