@@ -649,20 +649,28 @@ def _nlpm_screened(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
     """NLPM on one bucket, simulating the Simpson nodes of the windows that can detect only.
 
     The jitter of each trial (and axis) is drawn on its lattice (step Δ, T_int = n_t Δ) over
-    the span of its windows (:meth:`~linkacq.noise.JitterSampler.lattice_values`).  A window
-    [t_w, t_w + T_int] is *screened out* when
+    the span of its windows (:meth:`~linkacq.noise.JitterSampler.lattice_values`): exact
+    values of the process at the lattice times t_i.  There the beam is known exactly,
+    B_i = N(t_i) + R(θ_i) Y_i (N nominal, R the (ê_r, ê_θ) frame, Y_i the lattice jitter).
+    Between t_i and t_{i+1} the beam differs from the segment [B_i, B_{i+1}] (traversed
+    linearly) by at most
 
-        D_c − (γ + |v|) T_int/2 − max_j |J_j| − ρ > d*,
+    * (Δ²/8) γ² κ(θ_i): the nominal path against its chord (speed γ, curvature κ, which
+      decreases with θ);
+    * max(|Y_i|, |Y_{i+1}|) (θ_{i+1} − θ_i): the rotation of the jitter frame;
+    * |e(t)|: the deviation of the jitter from the linear interpolation of its lattice values,
+      a Gaussian of variance <= v per axis, so |e| <= ρ = ``plan.screen["margin"]`` at a node
+      except with probability ``SCREEN_NODE_PROB`` (χ²₂ tail; 2Φ(−z) for 1 dof).
 
-    D_c the nominal beam–target distance at the window centre, J_j the 2-D lattice jitter at
-    the n_t + 2 lattice points around the window (the linear interpolant of the lattice values
-    lies in their convex hull, whose largest norm is at a vertex), ρ = ``plan.screen["margin"]``
-    and d* the NLPM reach: at every node the beam is then farther than d* from the target
-    unless the jitter deviates from the linear interpolant by more than ρ there (probability
-    <= ``SCREEN_NODE_PROB`` per node), and a window whose nodes are all beyond d* has a
-    Simpson energy < T_int exp(−2 d*²/w²) = E_crit (positive weights summing to T_int).  The
-    other windows get the exact kernel interpolation of the same lattice at their nodes (the
-    sampler's polyphase weights), so screening changes no result except with that probability.
+    The target moves linearly, so its distance to the beam at any node of a window is at
+    least the smallest (segment distance − first two terms) over the n_t + 1 lattice intervals
+    the window spans, minus ρ.  Where that exceeds the reach d*, every node is farther than
+    d* and the window's Simpson energy (positive weights summing to T_int) is below
+    T_int exp(−2 d*²/w²) = E_crit: the window is screened out.  Intervals reaching outside
+    [0, t_end] (where the engine clamps the nominal path) are never screened.  The other
+    windows get the exact kernel interpolation of the same lattice at their nodes (the
+    sampler's polyphase weights), so screening changes no result except with probability
+    <= ``SCREEN_NODE_PROB`` per screened node (``_Plan.screen_bound`` per trial).
     """
     js = plan.sampler
     scr = plan.screen
@@ -718,6 +726,7 @@ def _nlpm_screened(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
     kappa = (th0 * th0 + 2.0) / (sp.a * (1.0 + th0 * th0) ** 1.5)
     seg -= np.maximum(mag[..., 1:], mag[..., :-1]) * (th_pt[..., 1:] - th0)
     seg -= (js.step ** 2 / 8.0) * sp.speed ** 2 * kappa
+    seg[(t_pt[..., :-1] < 0.0) | (t_pt[..., 1:] > plan.t_end)] = -np.inf
     # a window spans the n_t + 1 intervals from its lattice point a_w
     bound = seg[..., 0:n_win * n_t:n_t].copy()
     for d in range(1, n_t + 1):

@@ -311,3 +311,55 @@ def test_fixed_ecrit_equals_fixed_rd_at_the_equivalent_radius(model):
     a = mc.run(ecrit, 600, seed=4, executor="serial")
     b = mc.run(fixed, 600, seed=4, executor="serial")
     assert (a.failures, a.detected, a.outside_scan) == (b.failures, b.detected, b.outside_scan)
+
+
+# --- NLPM window screening (BLWGN on the Nyquist lattice) ------------------------------------
+SCREENED = {
+    "BM1": dict(name="M1", model="nlpm", dof=2, psd_shape="blwgn", lsd=124.0, sided="two",
+                f_cut=0.25),
+    "1dof-drift": dict(**SMALL, model="nlpm", dof=1, psd_shape="blwgn", f_cut=0.5,
+                       level_kind="rms", rms=60.0, drift_per_rev=40.0),
+    "2dof-velocity": dict(**SMALL, model="nlpm", dof=2, psd_shape="blwgn", f_cut=0.25,
+                          level_kind="rms", rms=80.0, target_velocity_x=0.4,
+                          target_velocity_y=-0.3),
+}
+
+
+def _screened_scenario(key):
+    kw = dict(SCREENED[key])
+    name = kw.pop("name", None)
+    return preset(name, **kw) if name else Scenario(**kw)
+
+
+@pytest.mark.parametrize("key", sorted(SCREENED))
+def test_nlpm_screening_never_drops_a_detecting_window(key, monkeypatch):
+    """Screening skips the nodes of windows that provably cannot detect: on the same random
+    stream, every count and detection time equals the run that simulates every window."""
+    sc = _screened_scenario(key)
+    plan = mc._plan(sc)
+    assert plan.screen is not None and plan.screen_bound < 1e-12
+    on = [mc.simulate_block(sc, b, 1000, 3) for b in range(3)]
+    monkeypatch.setattr(mc, "NLPM_SCREEN", False)
+    off = [mc.simulate_block(sc, b, 1000, 3) for b in range(3)]
+    for a, c in zip(on, off):
+        assert (a.failures, a.detected, a.outside_scan) == (c.failures, c.detected, c.outside_scan)
+        assert np.array_equal(a.times, c.times)
+    assert sum(a.detected for a in on) > 0
+
+
+@pytest.mark.slow
+def test_nlpm_screened_path_agrees_with_sampled_path(monkeypatch):
+    """BM1: the screened path (lattice + screening) and the general path (JitterSampler.sample
+    at every node of every window) estimate the same P_fail and mean detection time."""
+    sc = _screened_scenario("BM1")
+    n = 20000
+    fast = mc.run(sc, n, 21, executor="serial")
+    monkeypatch.setattr(mc._Plan, "screen", property(lambda self: None))
+    mc._plan_cached.cache_clear()
+    slow = mc.run(sc, n, 22, executor="serial")
+    mc._plan_cached.cache_clear()
+    ok, tol = agree(fast.p_fail, fast.inside, slow.p_fail, slow.inside)
+    assert ok, (fast.p_fail, slow.p_fail, tol)
+    t_f, t_s = fast.detection_times, slow.detection_times
+    se_t = math.sqrt(t_f.var() / t_f.size + t_s.var() / t_s.size)
+    assert abs(t_f.mean() - t_s.mean()) < 4 * se_t
