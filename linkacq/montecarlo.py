@@ -607,8 +607,6 @@ def _hsm_bucket(plan, p0, vel, t_lo, t_hi, valid, n_samp, rng):
 
 
 def _nlpm_bucket(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
-    if plan.screen is not None:
-        return _nlpm_screened(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng)
     b, k = valid.shape
     m = plan.steps_per_window
     t_int = plan.thresholds.integration_time
@@ -645,8 +643,8 @@ def _theta_near(plan: _Plan, times, t_ref, th_ref):
     return theta_at_arc_length(sp.speed * tc, sp.pitch, guess)
 
 
-def _nlpm_screened(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
-    """NLPM on one bucket, simulating the Simpson nodes of the windows that can detect only.
+def _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
+    """NLPM for all trials (B, K tracks), simulating the Simpson nodes of the windows that can detect only.
 
     The jitter of each trial (and axis) is drawn on its lattice (step Δ, T_int = n_t Δ) over
     the span of its windows (:meth:`~linkacq.noise.JitterSampler.lattice_values`): exact
@@ -674,81 +672,106 @@ def _nlpm_screened(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
     """
     js = plan.sampler
     scr = plan.screen
-    b, k = valid.shape
-    m = plan.steps_per_window
+    b = valid.shape[0]
     t_int = plan.thresholds.integration_time
     n_t, kh = scr["n_t"], js.half_width
-    idx = np.arange(k)
-    lo = np.where(valid, i_lo, -(1 << 60))
-    q = np.maximum.accumulate(lo - idx * n_win, axis=1) + idx * n_win
-    q = np.maximum(q, 0)
-    win = q[:, :, None] + np.arange(n_win)                               # (b, k, W)
-    win_ok = valid[:, :, None] & (win >= i_min[:, None, None]) & (win <= i_max[:, None, None])
+    hit = np.zeros(b, bool)
+    t_first = np.full(b, np.inf)
+    tr, tk = np.nonzero(valid)                       # the tracks with windows, trial-major
+    if tr.size == 0:
+        return hit, np.where(hit, t_first, np.nan)
+    lo_w, hi_w = i_lo[tr, tk], i_hi[tr, tk]           # window index range of each track
+    big = np.iinfo(np.int64).max
+    w_min = np.full(b, big)
+    np.minimum.at(w_min, tr, lo_w)
+    w_max = np.full(b, -1)
+    np.maximum.at(w_max, tr, hi_w)
+    w_min = np.where(w_max >= 0, w_min, 0)
+    w_max = np.maximum(w_max, w_min)
     # window w starts at t0 + w T_int = (j0 + u + w n_t) Δ; row lattice index 0 is at
-    # j0 + w_min n_t − (K − 1), so window w's lattice point at or before its start is a_w
+    # j0 + w_min n_t − (K − 1), so the lattice point at or before window w's start is
+    # (w − w_min) n_t + K − 1
     s0 = t0 / js.step
     j0 = np.floor(s0)
     u = s0 - j0
-    flat_ok = win_ok.reshape(b, -1)
-    flat_w = win.reshape(b, -1)
-    any_ok = flat_ok.any(axis=1)
-    w_min = np.where(any_ok, np.where(flat_ok, flat_w, np.iinfo(np.int64).max).min(axis=1), 0)
-    w_max = np.where(any_ok, np.where(flat_ok, flat_w, -1).max(axis=1), 0)
     n_lat = (w_max - w_min + 1) * n_t + 2 * kh + 1
     y_r = js.lattice_values(n_lat, rng)
     y_t = js.lattice_values(n_lat, rng) if plan.dof == 2 else np.zeros_like(y_r)
-    a_w = np.where(win_ok, (win - w_min[:, None, None]) * n_t + kh - 1, 0)
-    # beam − target at the lattice points of each track's windows: a_q … a_q + W n_t + 1
-    sp = plan.spiral
-    n_pt = n_win * n_t + 2
-    pt = ((q - w_min[:, None]) * n_t + kh - 1)[:, :, None] + np.arange(n_pt)   # (b, k, n_pt)
-    pt = np.clip(pt, 0, y_r.shape[1] - 1).reshape(b, -1)   # (clipped ones: tracks not ok)
-    t_pt = ((j0 + w_min * n_t - kh + 1)[:, None] + pt) * js.step
-    t_pt = t_pt.reshape(b, k, n_pt)
-    th_pt = _theta_at(plan, t_pt, t0[:, None] + q * t_int)
-    g_r = np.take_along_axis(y_r, pt, axis=1).reshape(t_pt.shape)
-    g_t = np.take_along_axis(y_t, pt, axis=1).reshape(t_pt.shape)
-    tt = np.clip(t_pt, 0.0, plan.t_end)
-    c, s = np.cos(th_pt), np.sin(th_pt)
-    rad = sp.a * th_pt + g_r
-    dx = rad * c - g_t * s - (p0[:, 0, None, None] + vel[:, 0, None, None] * tt)
-    dy = rad * s + g_t * c - (p0[:, 1, None, None] + vel[:, 1, None, None] * tt)
-    # per lattice interval: distance of the target to the segment between the two beam
-    # positions, minus what the rotation of the jitter frame (|Y| Δθ) and the curvature of
-    # the nominal path ((Δ²/8) γ² κ(θ), κ decreasing in θ) can add between them
-    ex, ey = dx[..., 1:] - dx[..., :-1], dy[..., 1:] - dy[..., :-1]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        f = np.clip(-(dx[..., :-1] * ex + dy[..., :-1] * ey) / (ex * ex + ey * ey), 0.0, 1.0)
-    f = np.where(np.isfinite(f), f, 0.0)
-    seg = np.hypot(dx[..., :-1] + f * ex, dy[..., :-1] + f * ey)
-    mag = np.hypot(g_r, g_t)
-    th0 = th_pt[..., :-1]
-    kappa = (th0 * th0 + 2.0) / (sp.a * (1.0 + th0 * th0) ** 1.5)
-    seg -= np.maximum(mag[..., 1:], mag[..., :-1]) * (th_pt[..., 1:] - th0)
-    seg -= (js.step ** 2 / 8.0) * sp.speed ** 2 * kappa
-    seg[(t_pt[..., :-1] < 0.0) | (t_pt[..., 1:] > plan.t_end)] = -np.inf
-    # a window spans the n_t + 1 intervals from its lattice point a_w
-    bound = seg[..., 0:n_win * n_t:n_t].copy()
-    for d in range(1, n_t + 1):
-        np.minimum(bound, seg[..., d:d + n_win * n_t:n_t], out=bound)
-    if NLPM_SCREEN:
-        cand = win_ok & (bound - scr["margin"] <= plan.reach)
-    else:
-        cand = win_ok
-    t_ref = t_pt[..., 0:n_win * n_t:n_t]
-    th_ref = th_pt[..., 0:n_win * n_t:n_t]
-    cr, ck, cw = np.nonzero(cand)
-    hit = np.zeros(b, bool)
-    t_first = np.full(b, np.inf)
+    origin = j0 + w_min * n_t - kh + 1
+    start = t0[tr] + lo_w * t_int                   # first window start of each track
+    th_start = plan.spiral.theta_at(np.clip(start, 0.0, plan.t_end))
+    n_w = hi_w - lo_w + 1
+    size = _ladder(n_w)
+    sel_r, sel_w, sel_a, sel_t, sel_th = [], [], [], [], []
+    for s in np.unique(size):
+        g = np.flatnonzero(size == s)
+        c_t, c_w, c_a, c_tr, c_th = _screen_tracks(
+            plan, int(s), tr[g], lo_w[g], n_w[g], w_min, origin, start[g], th_start[g],
+            p0, vel, y_r, y_t)
+        sel_r.append(c_t)
+        sel_w.append(c_w)
+        sel_a.append(c_a)
+        sel_t.append(c_tr)
+        sel_th.append(c_th)
+    cr = np.concatenate(sel_r)
     if cr.size:
-        sel = (cr, ck, cw)
-        win_c = win[sel]
-        energy = _screened_energies(plan, p0, vel, t0, u, cr, a_w[sel], win_c, t_ref[sel],
-                                    th_ref[sel], y_r, y_t)
+        order = np.argsort(cr, kind="stable")
+        cr = cr[order]
+        win_c, a_c, t_ref, th_ref = (np.concatenate(x)[order] for x in (sel_w, sel_a, sel_t, sel_th))
+        energy = _screened_energies(plan, p0, vel, t0, u, cr, a_c, win_c, t_ref, th_ref, y_r, y_t)
         det = energy >= plan.thresholds.e_crit
         hit[cr[det]] = True
         np.minimum.at(t_first, cr[det], t0[cr[det]] + (win_c[det] + 1) * t_int)
     return hit, np.where(hit, t_first, np.nan)
+
+
+def _screen_tracks(plan, n_win, rows, lo_w, n_w, w_min, origin, start, th_start, p0, vel, y_r, y_t):
+    """Screening of the windows lo_w … lo_w + n_w − 1 of tracks (of trials ``rows``), laid out
+    on ``n_win`` slots: the candidate windows' (trial, window index, lattice offset, reference
+    time and θ there) — see :func:`_nlpm_screened` for the bound."""
+    js = plan.sampler
+    scr = plan.screen
+    sp = plan.spiral
+    n_t, kh = scr["n_t"], js.half_width
+    g = rows.size
+    n_pt = n_win * n_t + 2
+    a_lo = (lo_w - w_min[rows]) * n_t + kh - 1
+    pt = a_lo[:, None] + np.arange(n_pt)                                    # (g, n_pt)
+    pt = np.minimum(pt, y_r.shape[1] - 1)          # slots beyond a track's windows: unused
+    t_pt = (origin[rows, None] + pt) * js.step
+    th_pt = _theta_near(plan, t_pt, start[:, None], th_start[:, None])
+    flat = (rows * y_r.shape[1])[:, None] + pt
+    g_r = np.take(y_r, flat)
+    g_t = np.take(y_t, flat)
+    tt = np.clip(t_pt, 0.0, plan.t_end)
+    c, s = np.cos(th_pt), np.sin(th_pt)
+    rad = sp.a * th_pt + g_r
+    dx = rad * c - g_t * s - (p0[rows, 0, None] + vel[rows, 0, None] * tt)
+    dy = rad * s + g_t * c - (p0[rows, 1, None] + vel[rows, 1, None] * tt)
+    # per lattice interval: distance of the target to the segment between the two beam
+    # positions, minus what the rotation of the jitter frame (|Y| Δθ) and the curvature of
+    # the nominal path ((Δ²/8) γ² κ(θ), κ decreasing in θ) can add between them
+    ex, ey = dx[:, 1:] - dx[:, :-1], dy[:, 1:] - dy[:, :-1]
+    den = ex * ex + ey * ey
+    f = -(dx[:, :-1] * ex + dy[:, :-1] * ey) / np.where(den > 0.0, den, 1.0)
+    np.clip(f, 0.0, 1.0, out=f)
+    seg = np.hypot(dx[:, :-1] + f * ex, dy[:, :-1] + f * ey)
+    mag = np.hypot(g_r, g_t)
+    th0 = th_pt[:, :-1]
+    q2 = th0 * th0 + 1.0
+    kappa = (q2 + 1.0) / (sp.a * q2 * np.sqrt(q2))
+    seg -= np.maximum(mag[:, 1:], mag[:, :-1]) * (th_pt[:, 1:] - th0)
+    seg -= (js.step ** 2 / 8.0) * sp.speed ** 2 * kappa
+    seg[(t_pt[:, :-1] < 0.0) | (t_pt[:, 1:] > plan.t_end)] = -np.inf
+    # a window spans the n_t + 1 intervals from its lattice point
+    bound = seg[:, 0:n_win * n_t:n_t].copy()
+    for d in range(1, n_t + 1):
+        np.minimum(bound, seg[:, d:d + n_win * n_t:n_t], out=bound)
+    slot = np.arange(n_win)
+    ok = slot < n_w[:, None]
+    cand = ok & (bound - scr["margin"] <= plan.reach) if NLPM_SCREEN else ok
+    ci, cj = np.nonzero(cand)
+    return (rows[ci], lo_w[ci] + cj, a_lo[ci] + cj * n_t, t_pt[ci, cj * n_t], th_pt[ci, cj * n_t])
 
 
 def _screened_energies(plan, p0, vel, t0, u, cr, a_c, win_c, t_c, th_c, y_r, y_t):
@@ -880,6 +903,8 @@ def _simulate_inside(plan: _Plan, p0, u, rng):
         i_lo = np.maximum(i_lo, i_min[:, None])
         i_hi = np.minimum(i_hi, i_max[:, None])
         valid &= i_hi >= i_lo
+        if plan.screen is not None:        # BLWGN: one pass over all trials (no buckets)
+            return _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng)
         valid, i_lo, i_hi = _valid_first(valid, i_lo, i_hi)
         need = np.where(valid, i_hi - i_lo + 1, 0).max(axis=1)
     n_valid = valid.sum(axis=1)
