@@ -681,66 +681,52 @@ def _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     if tr.size == 0:
         return hit, np.where(hit, t_first, np.nan)
     lo_w, hi_w = i_lo[tr, tk], i_hi[tr, tk]           # window index range of each track
-    big = np.iinfo(np.int64).max
-    w_min = np.full(b, big)
+    w_min = np.full(b, np.iinfo(np.int64).max)
     np.minimum.at(w_min, tr, lo_w)
     w_max = np.full(b, -1)
     np.maximum.at(w_max, tr, hi_w)
     w_min = np.where(w_max >= 0, w_min, 0)
     w_max = np.maximum(w_max, w_min)
-    # window w starts at t0 + w T_int = (j0 + u + w n_t) Δ; row lattice index 0 is at
-    # j0 + w_min n_t − (K − 1), so the lattice point at or before window w's start is
-    # (w − w_min) n_t + K − 1
-    s0 = t0 / js.step
-    j0 = np.floor(s0)
-    u = s0 - j0
-    n_lat = (w_max - w_min + 1) * n_t + 2 * kh + 1
-    y_r = js.lattice_values(n_lat, rng)
-    y_t = js.lattice_values(n_lat, rng) if plan.dof == 2 else np.zeros_like(y_r)
-    origin = j0 + w_min * n_t - kh + 1
+    # each trial's lattice is aligned with its windows (the process is stationary): lattice
+    # point k at origin + kΔ, window w starts on lattice point (w − w_min) n_t + K − 1
+    origin = t0 + (w_min * n_t - kh + 1) * js.step
+    n_lat = (w_max - w_min + 1) * n_t + 2 * kh
+    y_r, st = js.lattice_flat(n_lat, rng)
+    y_t = js.lattice_flat(n_lat, rng)[0] if plan.dof == 2 else np.zeros_like(y_r)
     start = t0[tr] + lo_w * t_int                   # first window start of each track
     th_start = plan.spiral.theta_at(np.clip(start, 0.0, plan.t_end))
     n_w = hi_w - lo_w + 1
     size = _ladder(n_w)
-    sel_r, sel_w, sel_a, sel_t, sel_th = [], [], [], [], []
+    parts = []
     for s in np.unique(size):
         g = np.flatnonzero(size == s)
-        c_t, c_w, c_a, c_tr, c_th = _screen_tracks(
-            plan, int(s), tr[g], lo_w[g], n_w[g], w_min, origin, start[g], th_start[g],
-            p0, vel, y_r, y_t)
-        sel_r.append(c_t)
-        sel_w.append(c_w)
-        sel_a.append(c_a)
-        sel_t.append(c_tr)
-        sel_th.append(c_th)
-    cr = np.concatenate(sel_r)
+        parts.append(_screen_tracks(plan, int(s), tr[g], lo_w[g], n_w[g], w_min, origin, st,
+                                    n_lat, start[g], th_start[g], p0, vel, y_r, y_t))
+    cr, win_c, a_c, t_ref, th_ref = (np.concatenate(x) for x in zip(*parts))
     if cr.size:
-        order = np.argsort(cr, kind="stable")
-        cr = cr[order]
-        win_c, a_c, t_ref, th_ref = (np.concatenate(x)[order] for x in (sel_w, sel_a, sel_t, sel_th))
-        energy = _screened_energies(plan, p0, vel, t0, u, cr, a_c, win_c, t_ref, th_ref, y_r, y_t)
+        energy = _screened_energies(plan, p0, vel, cr, st[cr] + a_c, t_ref, th_ref, y_r, y_t)
         det = energy >= plan.thresholds.e_crit
         hit[cr[det]] = True
         np.minimum.at(t_first, cr[det], t0[cr[det]] + (win_c[det] + 1) * t_int)
     return hit, np.where(hit, t_first, np.nan)
 
 
-def _screen_tracks(plan, n_win, rows, lo_w, n_w, w_min, origin, start, th_start, p0, vel, y_r, y_t):
+def _screen_tracks(plan, n_win, rows, lo_w, n_w, w_min, origin, st, n_lat, start, th_start,
+                   p0, vel, y_r, y_t):
     """Screening of the windows lo_w … lo_w + n_w − 1 of tracks (of trials ``rows``), laid out
-    on ``n_win`` slots: the candidate windows' (trial, window index, lattice offset, reference
-    time and θ there) — see :func:`_nlpm_screened` for the bound."""
+    on ``n_win`` slots: the candidate windows' (trial, window index, lattice offset, start time
+    and θ there) — see :func:`_nlpm_screened` for the bound."""
     js = plan.sampler
     scr = plan.screen
     sp = plan.spiral
     n_t, kh = scr["n_t"], js.half_width
-    g = rows.size
-    n_pt = n_win * n_t + 2
+    n_pt = n_win * n_t + 1
     a_lo = (lo_w - w_min[rows]) * n_t + kh - 1
     pt = a_lo[:, None] + np.arange(n_pt)                                    # (g, n_pt)
-    pt = np.minimum(pt, y_r.shape[1] - 1)          # slots beyond a track's windows: unused
-    t_pt = (origin[rows, None] + pt) * js.step
+    t_pt = origin[rows, None] + pt * js.step
     th_pt = _theta_near(plan, t_pt, start[:, None], th_start[:, None])
-    flat = (rows * y_r.shape[1])[:, None] + pt
+    # slots beyond a track's windows are never used: keep their indices inside the row
+    flat = st[rows, None] + np.minimum(pt, (n_lat[rows] - 1)[:, None])
     g_r = np.take(y_r, flat)
     g_t = np.take(y_t, flat)
     tt = np.clip(t_pt, 0.0, plan.t_end)
@@ -763,49 +749,35 @@ def _screen_tracks(plan, n_win, rows, lo_w, n_w, w_min, origin, start, th_start,
     seg -= np.maximum(mag[:, 1:], mag[:, :-1]) * (th_pt[:, 1:] - th0)
     seg -= (js.step ** 2 / 8.0) * sp.speed ** 2 * kappa
     seg[(t_pt[:, :-1] < 0.0) | (t_pt[:, 1:] > plan.t_end)] = -np.inf
-    # a window spans the n_t + 1 intervals from its lattice point
+    # window j spans the n_t lattice intervals j n_t … j n_t + n_t − 1
     bound = seg[:, 0:n_win * n_t:n_t].copy()
-    for d in range(1, n_t + 1):
+    for d in range(1, n_t):
         np.minimum(bound, seg[:, d:d + n_win * n_t:n_t], out=bound)
-    slot = np.arange(n_win)
-    ok = slot < n_w[:, None]
+    ok = np.arange(n_win) < n_w[:, None]
     cand = ok & (bound - scr["margin"] <= plan.reach) if NLPM_SCREEN else ok
     ci, cj = np.nonzero(cand)
     return (rows[ci], lo_w[ci] + cj, a_lo[ci] + cj * n_t, t_pt[ci, cj * n_t], th_pt[ci, cj * n_t])
 
 
-def _screened_energies(plan, p0, vel, t0, u, cr, a_c, win_c, t_c, th_c, y_r, y_t):
-    """Simpson energies of the candidate windows (rows ``cr``, window indices ``win_c``,
-    lattice offsets ``a_c``, centres ``t_c`` and their ``θ_c``) from the rows' lattices."""
+def _screened_energies(plan, p0, vel, cr, a_flat, t_ref, th_ref, y_r, y_t):
+    """Simpson energies of candidate windows: trials ``cr``, window starts at lattice point
+    ``a_flat`` (flat index into the lattices ``y_r``, ``y_t``), at time ``t_ref`` and angle
+    ``th_ref``.  Node i lies i n_t/m lattice steps after the start: one weight table for all."""
     js = plan.sampler
-    b = t0.size
     m = plan.steps_per_window
     t_int = plan.thresholds.integration_time
     n_t, kh = plan.screen["n_t"], js.half_width
-    # polyphase weights per row: node i at lattice offset u + i n_t/m from a_c
-    f = u[:, None] + np.arange(m + 1) * (n_t / m)                      # (b, m+1)
-    n_i = np.floor(f).astype(np.int64)
-    wts = js.kernel_weights(f - n_i)                                   # (b, m+1, 2K)
-    width = n_t + 2 * kh + 1
-    w_ext = np.zeros((b, m + 1, width))
-    cols = n_i[:, :, None] + np.arange(2 * kh)                         # tap −K+1 at a_c + n_i − K + 1
-    np.put_along_axis(w_ext, cols, wts, axis=2)
-    w_tr = w_ext.transpose(0, 2, 1)
-    # candidates of a row share its weights: a batched (slots × width) @ (width × m+1)
-    counts = np.bincount(cr, minlength=b)
-    c_max = int(counts.max())
-    pos = cr * c_max + (np.arange(cr.size) - (np.cumsum(counts) - counts)[cr])
-    gather = ((cr * y_r.shape[1] + a_c - kh + 1)[:, None] + np.arange(width)).ravel()
-
-    def interp(y):
-        pad = np.zeros((b * c_max, width))
-        pad[pos] = np.take(y, gather).reshape(-1, width)
-        return np.matmul(pad.reshape(b, c_max, width), w_tr).reshape(b * c_max, m + 1)[pos]
-
-    j_r = interp(y_r)
-    j_t = interp(y_t) if plan.dof == 2 else np.zeros_like(j_r)
-    times = t0[cr, None] + (win_c[:, None] + np.arange(m + 1) / m) * t_int
-    theta = _theta_near(plan, times, t_c[:, None], th_c[:, None])
+    f = np.arange(m + 1) * (n_t / m)
+    n_i = np.floor(f + 1e-12).astype(np.int64)
+    width = n_t + 2 * kh
+    wts = np.zeros((m + 1, width))
+    np.put_along_axis(wts, n_i[:, None] + np.arange(2 * kh), js.kernel_weights(np.maximum(f - n_i, 0.0)),
+                      axis=1)
+    gather = (a_flat - kh + 1)[:, None] + np.arange(width)
+    j_r = np.take(y_r, gather) @ wts.T
+    j_t = np.take(y_t, gather) @ wts.T if plan.dof == 2 else np.zeros_like(j_r)
+    times = t_ref[:, None] + np.arange(m + 1) * (t_int / m)
+    theta = _theta_near(plan, times, t_ref[:, None], th_ref[:, None])
     rx, ry = _relative(plan, theta, j_r, j_t, p0[cr], vel[cr], times)
     inten = detection.gaussian_intensity(rx * rx + ry * ry, plan.thresholds.waist)
     return (inten @ detection.simpson_weights(m)) * (t_int / (3.0 * m))

@@ -483,7 +483,8 @@ class JitterSampler:
         self._nyq_plans[n_c] = out
         return out
 
-    def _coarse_nyquist(self, n_rows: int, n_c: int, rng: np.random.Generator) -> np.ndarray:
+    def _coarse_nyquist(self, n_rows: int, n_c: int, rng: np.random.Generator,
+                        out: np.ndarray | None = None) -> np.ndarray:
         """``(n_rows, n_c)`` lattice samples of a BLWGN from i.i.d. Nyquist samples.
 
         ``x(t) = Σ_i ξ_i sinc(t/Δ_N − i)`` with i.i.d. ``ξ_i ~ N(0, σ²)`` is exactly the BLWGN
@@ -499,7 +500,8 @@ class JitterSampler:
         z = rng.standard_normal((n_rows, n_src + tails.shape[1]))
         z *= sigma
         xi = z[:, :n_src]
-        out = np.empty((n_rows, p * (n + 1)))
+        if out is None:
+            out = np.empty((n_rows, p * (n + 1)))
         full = out.reshape(n_rows, n + 1, p)
         full[:, :, 0] = xi[:, pad:pad + n + 1]
         xi_hat = sfft.rfft(xi, n=length, axis=-1, workers=1)
@@ -708,6 +710,29 @@ class JitterSampler:
             w = min(int(n_c), out.shape[1])
             out[rows, :w] = vals[:, :w]
         return out
+
+    def lattice_flat(self, n: Any, rng: np.random.Generator) -> Tuple[np.ndarray, np.ndarray]:
+        """:meth:`lattice_values` without padding (Nyquist lattices only): one flat array and
+        the offset of each row's first value in it (row r: ``flat[start_r + k]``, k < n_r)."""
+        if self._nyq is None:
+            raise ValueError("lattice_flat: only for the BLWGN (Nyquist) lattice")
+        rng = _check_rng(rng)
+        n = np.asarray(n, np.int64)
+        sizes = _bucket_array(n)
+        groups = []
+        total = 0
+        for n_c in np.unique(sizes):
+            rows = np.flatnonzero(sizes == n_c)
+            stride = self._nyq["p"] * (self._nyquist_plan(int(n_c))[0] + 1)
+            groups.append((int(n_c), rows, stride, total))
+            total += rows.size * stride
+        flat = np.empty(total)
+        start = np.zeros(n.size, np.int64)
+        for n_c, rows, stride, off in groups:
+            block = flat[off:off + rows.size * stride].reshape(rows.size, stride)
+            self._coarse_nyquist(rows.size, n_c, rng, out=block)
+            start[rows] = off + stride * np.arange(rows.size)
+        return flat, start
 
     def kernel_weights(self, frac: Any) -> np.ndarray:
         """Interpolation weights ``h(φ − j)`` for taps ``j = −K+1 … K`` (last axis) at lattice
