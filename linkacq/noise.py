@@ -416,7 +416,7 @@ class JitterSampler:
         if abs(p - round(p)) > 1e-9 * p or round(p) < 2:
             return None
         return {"p": int(round(p)), "pad": NYQUIST_PAD, "sigma": math.sqrt(self.variance
-                - sum(s * s for s, _ in self._ou)), "tail": np.zeros((0, 0)), "tail_n": 0}
+                - sum(s * s for s, _ in self._ou)), "tails": {}}
 
     def _nyquist_tail(self, n_pts: int) -> np.ndarray:
         """Low-rank factor ``U`` (rows ``k = 0 … n_pts−1``) of the one-sided tail covariance.
@@ -427,12 +427,13 @@ class JitterSampler:
         ``sin(πx) sin(πy)/π² · Σ_{n>=1} 1/((x+n)(y+n)) = sin(πx) sin(πy)/π² · (ψ(1+x) − ψ(1+y))/(x − y)``
         (``ψ'(1+x)`` on the diagonal).  Pivoted Cholesky until the largest residual variance is
         <= ``NYQUIST_TAIL_TOL``: the neglected part is a PSD matrix whose entries are at most that.
-        The factor of a longer table restricted to its first rows factors the shorter one too.
+        The factor depends on ``n_pts`` only (never on which rows were drawn before), so the
+        random streams are the same in every process (reproducibility contract).
         """
         nyq = self._nyq
-        if nyq["tail_n"] >= n_pts:
-            return nyq["tail"]
-        n_pts = max(int(n_pts), 2 * nyq["tail_n"], 1024)
+        n_pts = int(n_pts)
+        if n_pts in nyq["tails"]:
+            return nyq["tails"][n_pts]
         p, pad = nyq["p"], nyq["pad"]
         k = np.arange(n_pts)
         x = pad + k / p
@@ -452,7 +453,7 @@ class JitterSampler:
             u = np.column_stack(cols)
             res = res - col * col
             res[j] = 0.0
-        nyq["tail"], nyq["tail_n"] = u, n_pts
+        nyq["tails"][n_pts] = u
         # two independent tails; recorded as the lattice covariance error (embedding_error)
         self.tail_error = max(self.tail_error, 2.0 * float(max(res.max(), 0.0)))
         self.embedding_error = max(self.embedding_error, self.tail_error)
@@ -516,7 +517,7 @@ class JitterSampler:
         """Covariance [µrad²] of the ``n_c`` lattice values that :meth:`_coarse_nyquist` realises."""
         p, pad, sigma = self._nyq["p"], self._nyq["pad"], self._nyq["sigma"]
         n = self._nyquist_plan(n_c)[0]
-        u = self._nyq["tail"]
+        u = self._nyquist_tail(p * n + 1)
         k = np.arange(n_c)
         a = np.sinc(k[:, None] / p - np.arange(-pad, n + pad + 1)[None, :])
         a[k % p == 0] = 0.0

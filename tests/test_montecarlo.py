@@ -363,3 +363,17 @@ def test_nlpm_screened_path_agrees_with_sampled_path(monkeypatch):
     t_f, t_s = fast.detection_times, slow.detection_times
     se_t = math.sqrt(t_f.var() / t_f.size + t_s.var() / t_s.size)
     assert abs(t_f.mean() - t_s.mean()) < 4 * se_t
+
+
+def test_screened_block_does_not_depend_on_history():
+    """A block's counts are a function of (scenario, block, seed) only: the lattice factors
+    (Nyquist tails, per lattice size) do not depend on what the process drew before."""
+    sc = _screened_scenario("BM1")
+    mc._plan_cached.cache_clear()
+    first = mc.simulate_block(sc, 4, 300, 9)
+    mc._plan_cached.cache_clear()
+    for b in range(4):                      # other lattice sizes seen first
+        mc.simulate_block(sc, b, 300, 9)
+    again = mc.simulate_block(sc, 4, 300, 9)
+    assert (first.failures, first.detected) == (again.failures, again.detected)
+    assert np.array_equal(first.times, again.times)
