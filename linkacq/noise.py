@@ -505,12 +505,18 @@ class JitterSampler:
             out = np.empty((n_rows, p * (n + 1)))
         full = out.reshape(n_rows, n + 1, p)
         full[:, :, 0] = xi[:, pad:pad + n + 1]
-        xi_hat = sfft.rfft(xi, n=length, axis=-1, workers=1)
         d0 = n + 2 * pad
-        for r in range(1, p):
-            conv = sfft.irfft(xi_hat * g_hat[r - 1], n=length, axis=-1, workers=1)
-            # + sources i < −P and i > N + P (tail factor)
-            full[:, :, r] = conv[:, d0 + pad:d0 + pad + n + 1] + z[:, n_src:] @ tails[r - 1]
+        chunk = max(1, (1 << 17) // length)            # rows per FFT pass: ~2 MB, in cache
+        for a in range(0, n_rows, chunk):
+            e = min(n_rows, a + chunk)
+            xi_hat = sfft.rfft(xi[a:e], n=length, axis=-1, workers=1)
+            for r in range(1, p):
+                y = xi_hat * g_hat[r - 1] if r < p - 1 else np.multiply(xi_hat, g_hat[r - 1], out=xi_hat)
+                conv = sfft.irfft(y, n=length, axis=-1, workers=1, overwrite_x=True)
+                # + sources i < −P and i > N + P (tail factor)
+                blk = full[a:e, :, r]
+                blk[:] = conv[:, d0 + pad:d0 + pad + n + 1]
+                blk += z[a:e, n_src:] @ tails[r - 1]
         return out[:, :n_c]
 
     def _nyquist_lattice_cov(self, n_c: int) -> np.ndarray:
