@@ -691,8 +691,9 @@ def _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     # point k at origin + kΔ, window w starts on lattice point (w − w_min) n_t + K − 1
     origin = t0 + (w_min * n_t - kh + 1) * js.step
     n_lat = (w_max - w_min + 1) * n_t + 2 * kh
-    y_r, st = js.lattice_flat(n_lat, rng)
+    y_r, st, plane = js.lattice_flat(n_lat, rng)
     y_t = js.lattice_flat(n_lat, rng)[0] if plan.dof == 2 else np.zeros_like(y_r)
+    lat = (st, plane, js.lattice_phases)
     start = t0[tr] + lo_w * t_int                   # first window start of each track
     th_start = plan.spiral.theta_at(np.clip(start, 0.0, plan.t_end))
     n_w = hi_w - lo_w + 1
@@ -700,18 +701,24 @@ def _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     parts = []
     for s in np.unique(size):
         g = np.flatnonzero(size == s)
-        parts.append(_screen_tracks(plan, int(s), tr[g], lo_w[g], n_w[g], w_min, origin, st,
+        parts.append(_screen_tracks(plan, int(s), tr[g], lo_w[g], n_w[g], w_min, origin, lat,
                                     n_lat, start[g], th_start[g], p0, vel, y_r, y_t))
     cr, win_c, a_c, t_ref, th_ref = (np.concatenate(x) for x in zip(*parts))
     if cr.size:
-        energy = _screened_energies(plan, p0, vel, cr, st[cr] + a_c, t_ref, th_ref, y_r, y_t)
+        energy = _screened_energies(plan, p0, vel, cr, a_c, lat, t_ref, th_ref, y_r, y_t)
         det = energy >= plan.thresholds.e_crit
         hit[cr[det]] = True
         np.minimum.at(t_first, cr[det], t0[cr[det]] + (win_c[det] + 1) * t_int)
     return hit, np.where(hit, t_first, np.nan)
 
 
-def _screen_tracks(plan, n_win, rows, lo_w, n_w, w_min, origin, st, n_lat, start, th_start,
+def _lattice_index(lat, rows, k):
+    """Flat index of lattice point ``k`` of trial ``rows`` (``JitterSampler.lattice_flat``)."""
+    st, plane, p = lat
+    return st[rows] + (k % p) * plane[rows] + k // p
+
+
+def _screen_tracks(plan, n_win, rows, lo_w, n_w, w_min, origin, lat, n_lat, start, th_start,
                    p0, vel, y_r, y_t):
     """Screening of the windows lo_w … lo_w + n_w − 1 of tracks (of trials ``rows``), laid out
     on ``n_win`` slots: the candidate windows' (trial, window index, lattice offset, start time
@@ -726,7 +733,7 @@ def _screen_tracks(plan, n_win, rows, lo_w, n_w, w_min, origin, st, n_lat, start
     t_pt = origin[rows, None] + pt * js.step
     th_pt = _theta_near(plan, t_pt, start[:, None], th_start[:, None])
     # slots beyond a track's windows are never used: keep their indices inside the row
-    flat = st[rows, None] + np.minimum(pt, (n_lat[rows] - 1)[:, None])
+    flat = _lattice_index(lat, rows[:, None], np.minimum(pt, (n_lat[rows] - 1)[:, None]))
     g_r = np.take(y_r, flat)
     g_t = np.take(y_t, flat)
     tt = np.clip(t_pt, 0.0, plan.t_end)
@@ -759,9 +766,9 @@ def _screen_tracks(plan, n_win, rows, lo_w, n_w, w_min, origin, st, n_lat, start
     return (rows[ci], lo_w[ci] + cj, a_lo[ci] + cj * n_t, t_pt[ci, cj * n_t], th_pt[ci, cj * n_t])
 
 
-def _screened_energies(plan, p0, vel, cr, a_flat, t_ref, th_ref, y_r, y_t):
+def _screened_energies(plan, p0, vel, cr, a_c, lat, t_ref, th_ref, y_r, y_t):
     """Simpson energies of candidate windows: trials ``cr``, window starts at lattice point
-    ``a_flat`` (flat index into the lattices ``y_r``, ``y_t``), at time ``t_ref`` and angle
+    ``a_c`` of the trials' lattices ``y_r``, ``y_t`` (layout ``lat``), at time ``t_ref`` and angle
     ``th_ref``.  Node i lies i n_t/m lattice steps after the start: one weight table for all."""
     js = plan.sampler
     m = plan.steps_per_window
@@ -773,7 +780,7 @@ def _screened_energies(plan, p0, vel, cr, a_flat, t_ref, th_ref, y_r, y_t):
     wts = np.zeros((m + 1, width))
     np.put_along_axis(wts, n_i[:, None] + np.arange(2 * kh), js.kernel_weights(np.maximum(f - n_i, 0.0)),
                       axis=1)
-    gather = (a_flat - kh + 1)[:, None] + np.arange(width)
+    gather = _lattice_index(lat, cr[:, None], (a_c - kh + 1)[:, None] + np.arange(width))
     j_r = np.take(y_r, gather) @ wts.T
     j_t = np.take(y_t, gather) @ wts.T if plan.dof == 2 else np.zeros_like(j_r)
     times = t_ref[:, None] + np.arange(m + 1) * (t_int / m)

@@ -485,7 +485,7 @@ class JitterSampler:
         return out
 
     def _coarse_nyquist(self, n_rows: int, n_c: int, rng: np.random.Generator,
-                        out: np.ndarray | None = None) -> np.ndarray:
+                        out: np.ndarray | None = None, phase_major: bool = False) -> np.ndarray:
         """``(n_rows, n_c)`` lattice samples of a BLWGN from i.i.d. Nyquist samples.
 
         ``x(t) = Σ_i ξ_i sinc(t/Δ_N − i)`` with i.i.d. ``ξ_i ~ N(0, σ²)`` is exactly the BLWGN
@@ -503,7 +503,9 @@ class JitterSampler:
         xi = z[:, :n_src]
         if out is None:
             out = np.empty((n_rows, p * (n + 1)))
-        full = out.reshape(n_rows, n + 1, p)
+        # natural order (k = p j + r) or phase planes (r (n+1) + j: contiguous writes)
+        full = (out.reshape(n_rows, p, n + 1).transpose(0, 2, 1) if phase_major
+                else out.reshape(n_rows, n + 1, p))
         full[:, :, 0] = xi[:, pad:pad + n + 1]
         d0 = n + 2 * pad
         chunk = max(1, (1 << 17) // length)            # rows per FFT pass: ~2 MB, in cache
@@ -718,9 +720,13 @@ class JitterSampler:
             out[rows, :w] = vals[:, :w]
         return out
 
-    def lattice_flat(self, n: Any, rng: np.random.Generator) -> Tuple[np.ndarray, np.ndarray]:
-        """:meth:`lattice_values` without padding (Nyquist lattices only): one flat array and
-        the offset of each row's first value in it (row r: ``flat[start_r + k]``, k < n_r)."""
+    def lattice_flat(self, n: Any, rng: np.random.Generator
+                     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`lattice_values` without padding (Nyquist lattices only), stored by phase.
+
+        Returns ``(flat, start, plane)``: lattice point ``k < n_r`` of row r is
+        ``flat[start_r + (k mod p) plane_r + k // p]`` (``p`` = ``lattice_phases``).
+        """
         if self._nyq is None:
             raise ValueError("lattice_flat: only for the BLWGN (Nyquist) lattice")
         rng = _check_rng(rng)
@@ -735,11 +741,18 @@ class JitterSampler:
             total += rows.size * stride
         flat = np.empty(total)
         start = np.zeros(n.size, np.int64)
+        plane = np.zeros(n.size, np.int64)
         for n_c, rows, stride, off in groups:
             block = flat[off:off + rows.size * stride].reshape(rows.size, stride)
-            self._coarse_nyquist(rows.size, n_c, rng, out=block)
+            self._coarse_nyquist(rows.size, n_c, rng, out=block, phase_major=True)
             start[rows] = off + stride * np.arange(rows.size)
-        return flat, start
+            plane[rows] = stride // self._nyq["p"]
+        return flat, start, plane
+
+    @property
+    def lattice_phases(self) -> int:
+        """``p = Δ_N/Δ`` of the Nyquist lattice (1 without it)."""
+        return self._nyq["p"] if self._nyq is not None else 1
 
     def kernel_weights(self, frac: Any) -> np.ndarray:
         """Interpolation weights ``h(φ − j)`` for taps ``j = −K+1 … K`` (last axis) at lattice
