@@ -635,12 +635,25 @@ def _nlpm_bucket(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
 def _theta_near(plan: _Plan, times, t_ref, th_ref):
     """Nominal θ at ``times`` Newton-started from a nearby known ``θ(t_ref)`` (broadcast)."""
     sp = plan.spiral
-    rate = sp.angular_rate(th_ref)
-    accel = -0.5 * rate * rate * th_ref / (1.0 + th_ref * th_ref)
+    q = 1.0 + th_ref * th_ref
+    rate = sp.angular_rate(th_ref)                     # ω = dθ/dt
+    # Taylor start to third order: θ'' = −ω² θ/(1+θ²), θ''' = −ω³ (1 − 3θ²)/(1+θ²)²
+    c2 = -0.5 * rate * rate * th_ref / q
+    c3 = -(rate * rate * rate) * (1.0 - 3.0 * th_ref * th_ref) / (6.0 * q * q)
     tc = np.clip(times, 0.0, plan.t_end)
     tau = tc - t_ref
-    guess = np.maximum(th_ref + tau * (rate + accel * tau), 0.0)
-    return theta_at_arc_length(sp.speed * tc, sp.pitch, guess)
+    th = np.maximum(th_ref + tau * (rate + tau * (c2 + tau * c3)), 0.0)
+    # one Newton step on s(θ)/a = u; from a start within δ it leaves an error <= δ²/4
+    # (s''/(2 s') = θ/(2(1+θ²)) <= 1/4): where the step was <= 1e-7 rad that is <= 3e-15 rad,
+    # below scan.theta_at_arc_length's own tolerance; elsewhere (near the centre) iterate on
+    u = (sp.speed / sp.a) * tc
+    q = np.sqrt(1.0 + th * th)
+    g = (0.5 * (th * q + np.log(th + q)) - u) / q
+    th = np.maximum(th - g, 0.0)
+    far = np.abs(g) > 1e-7
+    if far.any():
+        th[far] = theta_at_arc_length(sp.speed * tc[far], sp.pitch, th[far])
+    return th
 
 
 def _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
@@ -715,6 +728,8 @@ def _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
 def _lattice_index(lat, rows, k):
     """Flat index of lattice point ``k`` of trial ``rows`` (``JitterSampler.lattice_flat``)."""
     st, plane, p = lat
+    if p == 2:
+        return st[rows] + (k & 1) * plane[rows] + (k >> 1)
     return st[rows] + (k % p) * plane[rows] + k // p
 
 

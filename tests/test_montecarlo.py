@@ -377,3 +377,18 @@ def test_screened_block_does_not_depend_on_history():
     again = mc.simulate_block(sc, 4, 300, 9)
     assert (first.failures, first.detected) == (again.failures, again.detected)
     assert np.array_equal(first.times, again.times)
+
+
+def test_theta_near_matches_the_arc_length_inversion():
+    """The screened path's θ (Taylor start + one checked Newton step) equals the converged
+    inversion to round-off, near the centre (fallback iterations) as well as far out."""
+    from linkacq.scan import theta_at_arc_length
+
+    plan = mc._plan(_screened_scenario("BM1"))
+    sp = plan.spiral
+    t_ref = np.array([[0.0], [0.3], [5.0], [120.0], [2000.0], [plan.t_end - 40.0]])
+    th_ref = sp.theta_at(t_ref)
+    times = np.minimum(t_ref + np.arange(0.0, 40.0, 0.25), plan.t_end)
+    exact = theta_at_arc_length(sp.speed * times, sp.pitch)
+    got = mc._theta_near(plan, times, t_ref, th_ref)
+    assert np.max(np.abs(got - exact) / (1.0 + exact)) < 1e-13
