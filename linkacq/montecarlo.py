@@ -350,8 +350,10 @@ class _Plan:
         probability ``exp(−ρ²/(2 v)) = SCREEN_NODE_PROB``, v the largest variance of that
         deviation per axis (the two axes are independent; χ²₂ tail).
         """
+        if self.model != "nlpm" or self.spectrum is None:
+            return None
         js = self.sampler
-        if self.model != "nlpm" or js is None or not js.lattice_only or js._nyq is None:
+        if not js.lattice_only or js._nyq is None:
             return None
         t_int = self.thresholds.integration_time
         n_t = t_int / js.step
