@@ -20,6 +20,10 @@ phase of the integration-window lattice.  Instead of propagating the beam over t
    :meth:`linkacq.noise.JitterSampler.sample`, so correlations between tracks (Sec. 4.1) and
    within a passage (Sec. 4.2) are exact.  LIM window means come jointly for all windows of
    all tracks from :func:`linkacq.noise.sample_window_means`.
+   NLPM with BLWGN jitter (``_Plan.screen``): each trial's jitter is drawn once on its exact
+   Nyquist-based lattice (:meth:`linkacq.noise.JitterSampler.lattice_flat`) and every window
+   is screened by a rigorous distance bound (see :func:`_nlpm_screened`); only windows that
+   can detect get Simpson nodes, interpolated exactly from the same lattice.
 4. Detection on the samples with :mod:`linkacq.detection`.
 
 Trials with similar block lengths are grouped ("buckets") so arrays stay rectangular; cost per

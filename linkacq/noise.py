@@ -301,7 +301,8 @@ class JitterSampler:
     interpolation_error : float
         Measured bound ``2ε + ε²`` on the interpolation's covariance error / σ².
     embedding_error : float
-        Largest clipped negative-eigenvalue share of the variance met so far (0 if none).
+        Largest clipped negative-eigenvalue share of the variance met so far (0 if none); for
+        the BLWGN Nyquist lattice, the neglected variance of its tail factors (<= 2e-14).
     lebesgue_constant : float
         ``L = max_t Σ_j |h(t − jΔ)|`` of the kernel: the sampler's covariance error is at most
         ``(interpolation_error + L² · embedding_error) · σ²`` (plus the error of the spectrum's
