@@ -20,6 +20,10 @@ phase of the integration-window lattice.  Instead of propagating the beam over t
    :meth:`linkacq.noise.JitterSampler.sample`, so correlations between tracks (Sec. 4.1) and
    within a passage (Sec. 4.2) are exact.  LIM window means come jointly for all windows of
    all tracks from :func:`linkacq.noise.sample_window_means`.
+   NLPM with BLWGN jitter (``_Plan.screen``): each trial's jitter is drawn once on its exact
+   Nyquist-based lattice (:meth:`linkacq.noise.JitterSampler.lattice_flat`) and every window
+   is screened by a rigorous distance bound (see :func:`_nlpm_screened`); only windows that
+   can detect get Simpson nodes, interpolated exactly from the same lattice.
 4. Detection on the samples with :mod:`linkacq.detection`.
 5. HSM with Ornstein–Uhlenbeck (Lorentzian) jitter (`_hsm_tree_bucket`): the dense path is
    the dt-sampled one above, but only its samples that matter are drawn.  The jitter is drawn
@@ -84,7 +88,8 @@ BLOCK_TRIALS = 1000
 #: Version of the layout of the random streams (what a seed's numbers are): bumped whenever a
 #: change of the engine gives other counts for the same (scenario, trials, seed), so that
 #: stored results (``linkacq figures`` resumes from them) are never mixed across layouts.
-STREAM_VERSION = 1
+#: 2: HSM with OU jitter by bridge refinement; BLWGN lattices from Nyquist samples.
+STREAM_VERSION = 2
 #: Jitter excursions beyond TAIL_SIGMA per-axis RMS are neglected when selecting tracks and
 #: time blocks; the neglected probability is at most about K · 2Φ(−z) per trial.
 TAIL_SIGMA = 6.0
@@ -102,6 +107,15 @@ INTERP_TOL = 0.03
 MOTION_TOL = 0.25
 #: Fewest Simpson intervals per NLPM window.
 MIN_STEPS_PER_WINDOW = 4
+#: NLPM window screening (BLWGN jitter, see `_nlpm_screened`): a window's Simpson nodes are
+#: simulated only where the beam can come within the reach d* given the jitter's lattice values;
+#: the deviation of the jitter from their linear interpolation is bounded at each node except
+#: with probability <= SCREEN_NODE_PROB (Gaussian tail), so a screened-out window detects with
+#: at most that probability per node (bound per trial: `_Plan.screen_bound`).
+SCREEN_NODE_PROB = 1e-16
+#: Switch of the screening (off: every window of the screened path is simulated; the tests
+#: compare both on the same random stream).
+NLPM_SCREEN = True
 #: Growth factor of the bucket size ladder (block lengths are rounded up to it).
 _BUCKET_RATIO = 2.0 ** (1.0 / 3.0)
 _Z95 = 1.959963984540054
@@ -345,7 +359,48 @@ class _Plan:
 
         if self.sigma == 0:
             return 0.0
-        return float(self.n_tracks * 2.0 * ndtr(-TAIL_SIGMA))
+        return float(self.n_tracks * 2.0 * ndtr(-TAIL_SIGMA)) + self.screen_bound
+
+    @functools.cached_property
+    def screen(self):
+        """NLPM window screening parameters, or None where the screened path does not apply.
+
+        Applies to band-limited jitter on the exact Nyquist lattice (BLWGN, see
+        :mod:`linkacq.noise`) whose step divides T_int.  ``margin`` ρ bounds the 2-D deviation
+        of the jitter from the linear interpolation of its lattice values at a node except with
+        probability ``exp(−ρ²/(2 v)) = SCREEN_NODE_PROB``, v the largest variance of that
+        deviation per axis (the two axes are independent; χ²₂ tail).
+        """
+        if self.model != "nlpm" or self.spectrum is None:
+            return None
+        js = self.sampler
+        if not js.lattice_only or js._nyq is None:
+            return None
+        t_int = self.thresholds.integration_time
+        n_t = t_int / js.step
+        if abs(n_t - round(n_t)) > 1e-9 * n_t or round(n_t) < 1:
+            return None
+        k = js.half_width
+        taps = np.arange(-k + 1, k + 1)
+        a = np.linspace(0.0, 1.0, 401)
+        w = js.kernel_weights(a)                            # (401, 2K)
+        w[:, k - 1] -= 1.0 - a                              # minus the linear interpolant
+        w[:, k] -= a
+        lag = np.abs(taps[:, None] - taps[None, :]) * js.step
+        cov = np.asarray(self.spectrum.autocovariance(lag), float)
+        v = np.einsum("ai,ij,aj->a", w, cov, w)
+        v_max = 1.05 * float(v.max()) + 1e-12 * js.variance  # grid of a smooth function: +5 %
+        margin = math.sqrt(2.0 * v_max * math.log(1.0 / SCREEN_NODE_PROB))
+        return {"n_t": int(round(n_t)), "margin": margin, "v_max": v_max}
+
+    @property
+    def screen_bound(self) -> float:
+        """Bound on the change of P_fail per trial by the NLPM window screening."""
+        if self.screen is None or not NLPM_SCREEN:
+            return 0.0
+        t_int = self.thresholds.integration_time
+        windows = 2.0 * self.disk / (self.spiral.speed * t_int) + 2.0
+        return float(self.n_tracks * windows * (self.steps_per_window + 1) * SCREEN_NODE_PROB)
 
     @functools.cached_property
     def sampler(self):
@@ -855,6 +910,179 @@ def _nlpm_bucket(plan, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
     return hit, np.where(hit, t_first, np.nan)
 
 
+def _theta_near(plan: _Plan, times, t_ref, th_ref):
+    """Nominal θ at ``times`` Newton-started from a nearby known ``θ(t_ref)`` (broadcast)."""
+    sp = plan.spiral
+    q = 1.0 + th_ref * th_ref
+    rate = sp.angular_rate(th_ref)                     # ω = dθ/dt
+    # Taylor start to third order: θ'' = −ω² θ/(1+θ²), θ''' = −ω³ (1 − 3θ²)/(1+θ²)²
+    c2 = -0.5 * rate * rate * th_ref / q
+    c3 = -(rate * rate * rate) * (1.0 - 3.0 * th_ref * th_ref) / (6.0 * q * q)
+    tc = np.clip(times, 0.0, plan.t_end)
+    tau = tc - t_ref
+    th = np.maximum(th_ref + tau * (rate + tau * (c2 + tau * c3)), 0.0)
+    # one Newton step on s(θ)/a = u; from a start within δ it leaves an error <= δ²/4
+    # (s''/(2 s') = θ/(2(1+θ²)) <= 1/4): where the step was <= 1e-7 rad that is <= 3e-15 rad,
+    # below scan.theta_at_arc_length's own tolerance; elsewhere (near the centre) iterate on
+    u = (sp.speed / sp.a) * tc
+    q = np.sqrt(1.0 + th * th)
+    g = (0.5 * (th * q + np.log(th + q)) - u) / q
+    th = np.maximum(th - g, 0.0)
+    far = np.abs(g) > 1e-7
+    if far.any():
+        th[far] = theta_at_arc_length(sp.speed * tc[far], sp.pitch, th[far])
+    return th
+
+
+def _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
+    """NLPM for all trials (B, K tracks), simulating the Simpson nodes of the windows that can detect only.
+
+    The jitter of each trial (and axis) is drawn on its lattice (step Δ, T_int = n_t Δ) over
+    the span of its windows (:meth:`~linkacq.noise.JitterSampler.lattice_values`): exact
+    values of the process at the lattice times t_i.  There the beam is known exactly,
+    B_i = N(t_i) + R(θ_i) Y_i (N nominal, R the (ê_r, ê_θ) frame, Y_i the lattice jitter).
+    Between t_i and t_{i+1} the beam differs from the segment [B_i, B_{i+1}] (traversed
+    linearly) by at most
+
+    * (Δ²/8) γ² κ(θ_i): the nominal path against its chord (speed γ, curvature κ, which
+      decreases with θ);
+    * max(|Y_i|, |Y_{i+1}|) (θ_{i+1} − θ_i): the rotation of the jitter frame;
+    * |e(t)|: the deviation of the jitter from the linear interpolation of its lattice values,
+      a Gaussian of variance <= v per axis, so |e| <= ρ = ``plan.screen["margin"]`` at a node
+      except with probability ``SCREEN_NODE_PROB`` (χ²₂ tail; 2Φ(−z) for 1 dof).
+
+    The target moves linearly, so its distance to the beam at any node of a window is at
+    least the smallest (segment distance − first two terms) over the n_t + 1 lattice intervals
+    the window spans, minus ρ.  Where that exceeds the reach d*, every node is farther than
+    d* and the window's Simpson energy (positive weights summing to T_int) is below
+    T_int exp(−2 d*²/w²) = E_crit: the window is screened out.  Intervals reaching outside
+    [0, t_end] (where the engine clamps the nominal path) are never screened.  The other
+    windows get the exact kernel interpolation of the same lattice at their nodes (the
+    sampler's polyphase weights), so screening changes no result except with probability
+    <= ``SCREEN_NODE_PROB`` per screened node (``_Plan.screen_bound`` per trial).
+    """
+    js = plan.sampler
+    scr = plan.screen
+    b = valid.shape[0]
+    t_int = plan.thresholds.integration_time
+    n_t, kh = scr["n_t"], js.half_width
+    hit = np.zeros(b, bool)
+    t_first = np.full(b, np.inf)
+    tr, tk = np.nonzero(valid)                       # the tracks with windows, trial-major
+    if tr.size == 0:
+        return hit, np.where(hit, t_first, np.nan)
+    lo_w, hi_w = i_lo[tr, tk], i_hi[tr, tk]           # window index range of each track
+    w_min = np.full(b, np.iinfo(np.int64).max)
+    np.minimum.at(w_min, tr, lo_w)
+    w_max = np.full(b, -1)
+    np.maximum.at(w_max, tr, hi_w)
+    w_min = np.where(w_max >= 0, w_min, 0)
+    w_max = np.maximum(w_max, w_min)
+    # each trial's lattice is aligned with its windows (the process is stationary): lattice
+    # point k at origin + kΔ, window w starts on lattice point (w − w_min) n_t + K − 1
+    origin = t0 + (w_min * n_t - kh + 1) * js.step
+    n_lat = (w_max - w_min + 1) * n_t + 2 * kh
+    y_r, st, plane = js.lattice_flat(n_lat, rng)
+    y_t = js.lattice_flat(n_lat, rng)[0] if plan.dof == 2 else np.zeros_like(y_r)
+    lat = (st, plane, js.lattice_phases)
+    start = t0[tr] + lo_w * t_int                   # first window start of each track
+    th_start = plan.spiral.theta_at(np.clip(start, 0.0, plan.t_end))
+    n_w = hi_w - lo_w + 1
+    size = _ladder(n_w)
+    parts = []
+    for s in np.unique(size):
+        g = np.flatnonzero(size == s)
+        parts.append(_screen_tracks(plan, int(s), tr[g], lo_w[g], n_w[g], w_min, origin, lat,
+                                    n_lat, start[g], th_start[g], p0, vel, y_r, y_t))
+    cr, win_c, a_c, t_ref, th_ref = (np.concatenate(x) for x in zip(*parts))
+    if cr.size:
+        energy = _screened_energies(plan, p0, vel, cr, a_c, lat, t_ref, th_ref, y_r, y_t)
+        det = energy >= plan.thresholds.e_crit
+        hit[cr[det]] = True
+        np.minimum.at(t_first, cr[det], t0[cr[det]] + (win_c[det] + 1) * t_int)
+    return hit, np.where(hit, t_first, np.nan)
+
+
+def _lattice_index(lat, rows, k):
+    """Flat index of lattice point ``k`` of trial ``rows`` (``JitterSampler.lattice_flat``)."""
+    st, plane, p = lat
+    if p == 2:
+        return st[rows] + (k & 1) * plane[rows] + (k >> 1)
+    return st[rows] + (k % p) * plane[rows] + k // p
+
+
+def _screen_tracks(plan, n_win, rows, lo_w, n_w, w_min, origin, lat, n_lat, start, th_start,
+                   p0, vel, y_r, y_t):
+    """Screening of the windows lo_w … lo_w + n_w − 1 of tracks (of trials ``rows``), laid out
+    on ``n_win`` slots: the candidate windows' (trial, window index, lattice offset, start time
+    and θ there) — see :func:`_nlpm_screened` for the bound."""
+    js = plan.sampler
+    scr = plan.screen
+    sp = plan.spiral
+    n_t, kh = scr["n_t"], js.half_width
+    n_pt = n_win * n_t + 1
+    a_lo = (lo_w - w_min[rows]) * n_t + kh - 1
+    pt = a_lo[:, None] + np.arange(n_pt)                                    # (g, n_pt)
+    t_pt = origin[rows, None] + pt * js.step
+    th_pt = _theta_near(plan, t_pt, start[:, None], th_start[:, None])
+    # slots beyond a track's windows are never used: keep their indices inside the row
+    flat = _lattice_index(lat, rows[:, None], np.minimum(pt, (n_lat[rows] - 1)[:, None]))
+    g_r = np.take(y_r, flat)
+    g_t = np.take(y_t, flat)
+    tt = np.clip(t_pt, 0.0, plan.t_end)
+    c, s = np.cos(th_pt), np.sin(th_pt)
+    rad = sp.a * th_pt + g_r
+    dx = rad * c - g_t * s - (p0[rows, 0, None] + vel[rows, 0, None] * tt)
+    dy = rad * s + g_t * c - (p0[rows, 1, None] + vel[rows, 1, None] * tt)
+    # per lattice interval: distance of the target to the segment between the two beam
+    # positions, minus what the rotation of the jitter frame (|Y| Δθ) and the curvature of
+    # the nominal path ((Δ²/8) γ² κ(θ), κ decreasing in θ) can add between them
+    ex, ey = dx[:, 1:] - dx[:, :-1], dy[:, 1:] - dy[:, :-1]
+    den = ex * ex + ey * ey
+    f = -(dx[:, :-1] * ex + dy[:, :-1] * ey) / np.where(den > 0.0, den, 1.0)
+    np.clip(f, 0.0, 1.0, out=f)
+    seg = np.hypot(dx[:, :-1] + f * ex, dy[:, :-1] + f * ey)
+    mag = np.hypot(g_r, g_t)
+    th0 = th_pt[:, :-1]
+    q2 = th0 * th0 + 1.0
+    kappa = (q2 + 1.0) / (sp.a * q2 * np.sqrt(q2))
+    seg -= np.maximum(mag[:, 1:], mag[:, :-1]) * (th_pt[:, 1:] - th0)
+    seg -= (js.step ** 2 / 8.0) * sp.speed ** 2 * kappa
+    seg[(t_pt[:, :-1] < 0.0) | (t_pt[:, 1:] > plan.t_end)] = -np.inf
+    # window j spans the n_t lattice intervals j n_t … j n_t + n_t − 1
+    bound = seg[:, 0:n_win * n_t:n_t].copy()
+    for d in range(1, n_t):
+        np.minimum(bound, seg[:, d:d + n_win * n_t:n_t], out=bound)
+    ok = np.arange(n_win) < n_w[:, None]
+    cand = ok & (bound - scr["margin"] <= plan.reach) if NLPM_SCREEN else ok
+    ci, cj = np.nonzero(cand)
+    return (rows[ci], lo_w[ci] + cj, a_lo[ci] + cj * n_t, t_pt[ci, cj * n_t], th_pt[ci, cj * n_t])
+
+
+def _screened_energies(plan, p0, vel, cr, a_c, lat, t_ref, th_ref, y_r, y_t):
+    """Simpson energies of candidate windows: trials ``cr``, window starts at lattice point
+    ``a_c`` of the trials' lattices ``y_r``, ``y_t`` (layout ``lat``), at time ``t_ref`` and angle
+    ``th_ref``.  Node i lies i n_t/m lattice steps after the start: one weight table for all."""
+    js = plan.sampler
+    m = plan.steps_per_window
+    t_int = plan.thresholds.integration_time
+    n_t, kh = plan.screen["n_t"], js.half_width
+    f = np.arange(m + 1) * (n_t / m)
+    n_i = np.floor(f + 1e-12).astype(np.int64)
+    width = n_t + 2 * kh
+    wts = np.zeros((m + 1, width))
+    np.put_along_axis(wts, n_i[:, None] + np.arange(2 * kh), js.kernel_weights(np.maximum(f - n_i, 0.0)),
+                      axis=1)
+    gather = _lattice_index(lat, cr[:, None], (a_c - kh + 1)[:, None] + np.arange(width))
+    j_r = np.take(y_r, gather) @ wts.T
+    j_t = np.take(y_t, gather) @ wts.T if plan.dof == 2 else np.zeros_like(j_r)
+    times = t_ref[:, None] + np.arange(m + 1) * (t_int / m)
+    theta = _theta_near(plan, times, t_ref[:, None], th_ref[:, None])
+    rx, ry = _relative(plan, theta, j_r, j_t, p0[cr], vel[cr], times)
+    inten = detection.gaussian_intensity(rx * rx + ry * ry, plan.thresholds.waist)
+    return (inten @ detection.simpson_weights(m)) * (t_int / (3.0 * m))
+
+
 def _closest_approach(plan, theta, p0, vel):
     """Nominal closest approach near each passage: θ_ca, t_ca and signed offset x (outward +)."""
     sp = plan.spiral
@@ -966,6 +1194,8 @@ def _simulate_inside(plan: _Plan, p0, u, rng):
         i_lo = np.maximum(i_lo, i_min[:, None])
         i_hi = np.minimum(i_hi, i_max[:, None])
         valid &= i_hi >= i_lo
+        if plan.screen is not None:        # BLWGN: one pass over all trials (no buckets)
+            return _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng)
         valid, i_lo, i_hi = _valid_first(valid, i_lo, i_hi)
         need = np.where(valid, i_hi - i_lo + 1, 0).max(axis=1)
     n_valid = valid.sum(axis=1)

@@ -433,3 +433,82 @@ def test_hsm_bridge_tests_no_sample_after_the_scan_end(monkeypatch):
     assert np.all(times[:, 0] <= plan.t_end)
     assert np.any(times[:, 1] > plan.t_end)       # the case occurs
     assert not np.any(valid & (times[:, 1] > plan.t_end))
+# --- NLPM window screening (BLWGN on the Nyquist lattice) ------------------------------------
+SCREENED = {
+    "BM1": dict(name="M1", model="nlpm", dof=2, psd_shape="blwgn", lsd=124.0, sided="two",
+                f_cut=0.25),
+    "1dof-drift": dict(**SMALL, model="nlpm", dof=1, psd_shape="blwgn", f_cut=0.5,
+                       level_kind="rms", rms=60.0, drift_per_rev=40.0),
+    "2dof-velocity": dict(**SMALL, model="nlpm", dof=2, psd_shape="blwgn", f_cut=0.25,
+                          level_kind="rms", rms=80.0, target_velocity_x=0.4,
+                          target_velocity_y=-0.3),
+}
+
+
+def _screened_scenario(key):
+    kw = dict(SCREENED[key])
+    name = kw.pop("name", None)
+    return preset(name, **kw) if name else Scenario(**kw)
+
+
+@pytest.mark.parametrize("key", sorted(SCREENED))
+def test_nlpm_screening_never_drops_a_detecting_window(key, monkeypatch):
+    """Screening skips the nodes of windows that provably cannot detect: on the same random
+    stream, every count and detection time equals the run that simulates every window."""
+    sc = _screened_scenario(key)
+    plan = mc._plan(sc)
+    assert plan.screen is not None and plan.screen_bound < 1e-12
+    on = [mc.simulate_block(sc, b, 1000, 3) for b in range(3)]
+    monkeypatch.setattr(mc, "NLPM_SCREEN", False)
+    off = [mc.simulate_block(sc, b, 1000, 3) for b in range(3)]
+    for a, c in zip(on, off):
+        assert (a.failures, a.detected, a.outside_scan) == (c.failures, c.detected, c.outside_scan)
+        assert np.array_equal(a.times, c.times)
+    assert sum(a.detected for a in on) > 0
+
+
+@pytest.mark.slow
+def test_nlpm_screened_path_agrees_with_sampled_path(monkeypatch):
+    """BM1: the screened path (lattice + screening) and the general path (JitterSampler.sample
+    at every node of every window) estimate the same P_fail and mean detection time."""
+    sc = _screened_scenario("BM1")
+    n = 20000
+    fast = mc.run(sc, n, 21, executor="serial")
+    monkeypatch.setattr(mc._Plan, "screen", property(lambda self: None))
+    mc._plan_cached.cache_clear()
+    slow = mc.run(sc, n, 22, executor="serial")
+    mc._plan_cached.cache_clear()
+    ok, tol = agree(fast.p_fail, fast.inside, slow.p_fail, slow.inside)
+    assert ok, (fast.p_fail, slow.p_fail, tol)
+    t_f, t_s = fast.detection_times, slow.detection_times
+    se_t = math.sqrt(t_f.var() / t_f.size + t_s.var() / t_s.size)
+    assert abs(t_f.mean() - t_s.mean()) < 4 * se_t
+
+
+def test_screened_block_does_not_depend_on_history():
+    """A block's counts are a function of (scenario, block, seed) only: the lattice factors
+    (Nyquist tails, per lattice size) do not depend on what the process drew before."""
+    sc = _screened_scenario("BM1")
+    mc._plan_cached.cache_clear()
+    first = mc.simulate_block(sc, 4, 300, 9)
+    mc._plan_cached.cache_clear()
+    for b in range(4):                      # other lattice sizes seen first
+        mc.simulate_block(sc, b, 300, 9)
+    again = mc.simulate_block(sc, 4, 300, 9)
+    assert (first.failures, first.detected) == (again.failures, again.detected)
+    assert np.array_equal(first.times, again.times)
+
+
+def test_theta_near_matches_the_arc_length_inversion():
+    """The screened path's θ (Taylor start + one checked Newton step) equals the converged
+    inversion to round-off, near the centre (fallback iterations) as well as far out."""
+    from linkacq.scan import theta_at_arc_length
+
+    plan = mc._plan(_screened_scenario("BM1"))
+    sp = plan.spiral
+    t_ref = np.array([[0.0], [0.3], [5.0], [120.0], [2000.0], [plan.t_end - 40.0]])
+    th_ref = sp.theta_at(t_ref)
+    times = np.minimum(t_ref + np.arange(0.0, 40.0, 0.25), plan.t_end)
+    exact = theta_at_arc_length(sp.speed * times, sp.pitch)
+    got = mc._theta_near(plan, times, t_ref, th_ref)
+    assert np.max(np.abs(got - exact) / (1.0 + exact)) < 1e-13
