@@ -28,6 +28,7 @@ import multiprocessing as mp
 import os
 import queue
 import threading
+import time
 import weakref
 import zlib
 from collections import deque
@@ -44,6 +45,8 @@ N_SLOTS = 4096
 #: Trials of the first batch of every point (one MC block): first points appear quickly.
 FIRST_BATCH = 1000
 MAX_BATCHES = 20
+#: A cancelled job still running this long after the cancel [s] is killed with its worker.
+STALE_GRACE = 0.25
 
 _CANCEL = None  # shared-memory epochs, one per session slot (set in workers by the initializer)
 
@@ -153,6 +156,9 @@ class Scheduler:
         self._thread: threading.Thread | None = None
         self._cancel_arr = None
         self.completed_jobs = 0
+        self._pool_owned = False
+        self._stale: dict[Future, float] = {}  # cancelled running job → when to kill it
+        self.pool_restarts = 0
 
     # --- resources (lazy) ---------------------------------------------------------------
     def _ensure(self) -> Executor:
@@ -171,13 +177,54 @@ class Scheduler:
                 ctx.set_forkserver_preload(["numpy", "scipy.special", "linkacq.scenario",
                                             "app.scheduler"])
                 self._cancel_arr = ctx.RawArray("q", N_SLOTS)
-                self._executor = ProcessPoolExecutor(self.max_workers, mp_context=ctx,
-                                                     initializer=_init_worker,
-                                                     initargs=(self._cancel_arr, 10))
+                self._executor = self._new_pool()
             self._thread = threading.Thread(target=self._loop, name="linkacq-mc-dispatch",
                                             daemon=True)
             self._thread.start()
         return self._executor
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        ctx = mp.get_context("forkserver")
+        self._pool_owned = True  # our own processes: a stale job may be killed with its worker
+        return ProcessPoolExecutor(self.max_workers, mp_context=ctx, initializer=_init_worker,
+                                   initargs=(self._cancel_arr, 10))
+
+    def _kill_stale(self) -> None:
+        """Restart the pool if a cancelled job is still running past its grace time.
+
+        A running job stops at its next Monte Carlo block, and one block of a slow scenario
+        (M2 with LIM: ~0.1–0.3 s per trial, 1000 trials per block) takes minutes. Its worker is
+        killed instead, with the pool; the other jobs that were in flight are deterministic
+        (seeded per batch), so they are queued again and give the same counts.
+        """
+        now = time.monotonic()
+        with self._lock:
+            late = [f for f, t in self._stale.items() if not f.done() and now >= t]
+            for f in [f for f in self._stale if f.done()]:
+                del self._stale[f]
+            if not late:
+                return
+            old, inflight = self._executor, list(self._in_flight.items())
+            self._in_flight.clear()
+            self._stale.clear()
+            self._executor = self._new_pool()
+            self.pool_restarts += 1
+            for fut, job in reversed(inflight):
+                s = job.session
+                if s.closed or job.generation != s.generation or fut.done():
+                    continue  # stale, or finished: its done callback delivers it
+                s.queue.appendleft(job)
+                if s not in self._rr:
+                    self._rr.appendleft(s)
+        for p in list(getattr(old, "_processes", {}).values()):
+            try:
+                p.kill()
+            except Exception:
+                pass
+        old.shutdown(wait=False, cancel_futures=True)
+        with self._lock:  # the same number of workers as before, started now (warm_up)
+            for _ in range(self.max_workers):
+                self._executor.submit(int, 0)
 
     def warm_up(self) -> None:
         """Start the pool's workers now (imports cost seconds), not at the first change."""
@@ -216,14 +263,24 @@ class Scheduler:
         with self._lock:
             for fut, job in list(self._in_flight.items()):
                 if job.session is s:
-                    fut.cancel()  # queued in the executor: dropped; running: polls the epoch
+                    # queued in the executor: dropped; running: polls the epoch between blocks
+                    # and, in our own pool, is killed if still running after STALE_GRACE
+                    if not fut.cancel() and self._pool_owned:
+                        self._stale.setdefault(fut, time.monotonic() + STALE_GRACE)
+        if self._stale:
+            self._events.put("tick")
 
     # --- dispatch loop (one daemon thread per server) -----------------------------------
     def _loop(self) -> None:
         while True:
-            ev = self._events.get()
+            try:
+                ev = self._events.get(timeout=0.05 if self._stale else None)
+            except queue.Empty:
+                ev = "tick"
             if ev == "stop":
                 return
+            if self._stale:
+                self._kill_stale()
             if isinstance(ev, tuple) and ev[0] == "close":
                 ev[1].close()
             elif isinstance(ev, tuple):
@@ -265,6 +322,7 @@ class Scheduler:
             return {"sessions": len(self._sessions), "in_flight": len(self._in_flight),
                     "queued": sum(len(s.queue) for s in self._sessions.values()),
                     "max_workers": self.max_workers, "completed_jobs": self.completed_jobs,
+                    "pool_restarts": self.pool_restarts,
                     "pool_started": self._executor is not None}
 
     def shutdown(self) -> None:
