@@ -80,8 +80,11 @@ def sweep_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
     for name, yv in vd.hlines.items():
         layers.append(hv.HLine(_finite(yv, ylim[0]), kdims=[xdim, ydim]).opts(
             backend=backend, **_mark(backend, "#AA3377")))
-    labels = hv.Labels((texts_x, [ylim[1] * 0.6] * len(texts), texts), [xdim, ydim], "text",
-                       datatype=COLUMNS)
+    # successive marks (in x order) alternate between two heights: close marks (f_min of 1 and
+    # 2 dof, f_crit next to f_ny) would otherwise print their names over each other
+    rank = np.argsort(np.argsort(texts_x, kind="stable"))
+    texts_y = [ylim[1] * (0.6 if r % 2 == 0 else 0.15) for r in rank]
+    labels = hv.Labels((texts_x, texts_y, texts), [xdim, ydim], "text", datatype=COLUMNS)
     layers.append(labels.opts(backend=backend, text_color="#555555") if backend == "bokeh"
                   else labels)
     px, py = vd.points.get("operating point", (float("nan"), float("nan")))
