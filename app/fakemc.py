@@ -28,12 +28,14 @@ class FakeResult:
     cancelled: bool = False
 
 
-def run(scenario, trials, seed, *, executor="serial", workers=None, progress=None, cancel=None):
+def run(scenario, trials, seed, *, executor="serial", workers=None, progress=None, cancel=None,
+        block_s=None):
+    """``block_s``: seconds per block (default: ``LINKACQ_FAKE_BLOCK_S``)."""
     from linkacq import analytic
 
     p = float(analytic.scales(scenario)["p_fail"])
     p = min(max(p if math.isfinite(p) else 0.0, 0.0), 1.0)
-    delay = float(os.environ.get("LINKACQ_FAKE_BLOCK_S", "0.02"))
+    delay = float(os.environ.get("LINKACQ_FAKE_BLOCK_S", "0.02")) if block_s is None else block_s
     done = failures = 0
     cancelled = False
     for b in range(math.ceil(trials / BLOCK)):
@@ -50,3 +52,13 @@ def run(scenario, trials, seed, *, executor="serial", workers=None, progress=Non
             progress(done, trials, failures / done)
     ph = failures / done if done else float("nan")
     return FakeResult(ph, (ph, ph), done, failures, 0, cancelled)
+
+
+def run_stuck(scenario, trials, seed, **kw):
+    """:func:`run` with 60 s blocks: a job that stays inside one block (scheduler tests).
+
+    A separate entry point rather than ``LINKACQ_FAKE_BLOCK_S``: pool workers come from a fork
+    server that keeps the environment of its first start, so a variable set by a test later
+    does not reach them.
+    """
+    return run(scenario, trials, seed, block_s=60.0, **kw)

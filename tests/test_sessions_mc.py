@@ -21,10 +21,9 @@ def wait_until(cond, timeout=20.0):
 
 
 @pytest.fixture
-def pool_sched(monkeypatch):
+def pool_sched():
     # every fake block sleeps 60 s: a job that is not killed stays in flight for the whole test
-    monkeypatch.setenv("LINKACQ_FAKE_BLOCK_S", "60")
-    s = scheduler.Scheduler(max_workers=2, run="app.fakemc:run")
+    s = scheduler.Scheduler(max_workers=2, run="app.fakemc:run_stuck")
     yield s
     s.shutdown()
 
