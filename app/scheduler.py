@@ -202,7 +202,7 @@ class Scheduler:
             late = [f for f, t in self._stale.items() if not f.done() and now >= t]
             for f in [f for f in self._stale if f.done()]:
                 del self._stale[f]
-            if not late:
+            if not late or self._executor is None:  # nothing late, or shut down
                 return
             old, inflight = self._executor, list(self._in_flight.items())
             self._in_flight.clear()
@@ -223,6 +223,8 @@ class Scheduler:
                 pass
         old.shutdown(wait=False, cancel_futures=True)
         with self._lock:  # the same number of workers as before, started now (warm_up)
+            if self._executor is None:  # shut down meanwhile
+                return
             for _ in range(self.max_workers):
                 self._executor.submit(int, 0)
 
