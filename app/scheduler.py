@@ -51,9 +51,13 @@ STALE_GRACE = 0.25
 _CANCEL = None  # shared-memory epochs, one per session slot (set in workers by the initializer)
 
 
-def _init_worker(arr, nice: int = 0) -> None:
+def _init_worker(arr, nice: int = 0, owner_pid: int | None = None) -> None:
     global _CANCEL
     _CANCEL = arr
+    if owner_pid is not None:  # a killed server leaves no workers behind
+        from linkacq.montecarlo import watch_parent
+
+        watch_parent(owner_pid)
     if nice:
         try:  # MC workers yield the CPU to the server process: the UI stays responsive
             os.nice(nice)
@@ -187,7 +191,7 @@ class Scheduler:
         ctx = mp.get_context("forkserver")
         self._pool_owned = True  # our own processes: a stale job may be killed with its worker
         return ProcessPoolExecutor(self.max_workers, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(self._cancel_arr, 10))
+                                   initargs=(self._cancel_arr, 10, os.getpid()))
 
     def _kill_stale(self) -> None:
         """Restart the pool if a cancelled job is still running past its grace time.

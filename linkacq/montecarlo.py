@@ -1364,6 +1364,32 @@ class FuturesExecutor:
             self.submitter.shutdown(wait=True, cancel_futures=True)
 
 
+#: Seconds between a pool worker's checks that the process owning the pool still exists.
+PARENT_POLL_S = 1.0
+
+
+def watch_parent(owner_pid: int) -> None:
+    """Pool-worker initializer: exit when the process that owns the pool is gone.
+
+    Workers come from a fork server, not from the owner, and a killed owner (SIGKILL, a lost
+    terminal) never tells them: they would go on computing blocks nobody collects, for as long
+    as their queue lasts (seen: an hour of two cores after a killed ``linkacq figures``).  A
+    daemon thread polls the owner's pid every :data:`PARENT_POLL_S` s and ends the worker.
+    """
+
+    def poll():
+        while True:
+            time.sleep(PARENT_POLL_S)
+            try:
+                os.kill(owner_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:  # pid reused by another user's process: owner is gone
+                os._exit(1)
+
+    threading.Thread(target=poll, name="linkacq-watch-parent", daemon=True).start()
+
+
 class ProcessExecutor(FuturesExecutor):
     """A local process pool (``workers`` processes, default ``os.cpu_count()``).
 
@@ -1399,7 +1425,9 @@ class ProcessExecutor(FuturesExecutor):
                 else:
                     os.environ[k] = v
         self.workers = workers
-        super().__init__(cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx),
+        super().__init__(cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                                initializer=watch_parent,
+                                                initargs=(os.getpid(),)),
                          window=2 * workers, owns=True)
 
     def __enter__(self):
