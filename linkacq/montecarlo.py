@@ -938,7 +938,7 @@ def _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     """NLPM for all trials (B, K tracks), simulating the Simpson nodes of the windows that can detect only.
 
     The jitter of each trial (and axis) is drawn on its lattice (step Δ, T_int = n_t Δ) over
-    the span of its windows (:meth:`~linkacq.noise.JitterSampler.lattice_values`): exact
+    the span of its windows (:meth:`~linkacq.noise.JitterSampler.lattice_flat`): exact
     values of the process at the lattice times t_i.  There the beam is known exactly,
     B_i = N(t_i) + R(θ_i) Y_i (N nominal, R the (ê_r, ê_θ) frame, Y_i the lattice jitter).
     Between t_i and t_{i+1} the beam differs from the segment [B_i, B_{i+1}] (traversed

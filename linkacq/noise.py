@@ -686,46 +686,18 @@ class JitterSampler:
     # -- lattice access (the Monte Carlo's NLPM window screening) -------------------------------
     @property
     def lattice_only(self) -> bool:
-        """Whether the process is band-limited only (no OU part): then :meth:`lattice_values`
+        """Whether the process is band-limited only (no OU part): then :meth:`lattice_flat`
         and :meth:`kernel_weights` reproduce :meth:`sample` exactly."""
         return self._band_cov is not None and not self._ou
 
-    def lattice_values(self, n: Any, rng: np.random.Generator) -> np.ndarray:
-        """Joint lattice values ``x(t_r + kΔ)``, ``k = 0 … n_r − 1``, of independent rows.
-
-        Parameters
-        ----------
-        n : array_like of int, shape (rows,)
-            Lattice points per row (>= 1).
-        rng : numpy.random.Generator
-
-        Returns
-        -------
-        ndarray, shape (rows, max n)
-            Row r holds its values in its first ``n_r`` entries (zeros after).  The jitter at
-            any time ``t_r + sΔ`` of row r is ``Σ_j x_j h(s − j)`` (:meth:`kernel_weights`), as
-            :meth:`sample` computes it (same lattice construction and error bounds).
-        """
-        if self._band_cov is None:
-            raise ValueError("lattice_values: no band-limited component")
-        rng = _check_rng(rng)
-        n = np.asarray(n, np.int64)
-        out = np.zeros((n.size, int(n.max()) if n.size else 0))
-        if n.size == 0:
-            return out
-        sizes = _bucket_array(n)
-        for n_c in np.unique(sizes):
-            rows = np.flatnonzero(sizes == n_c)
-            vals = self._coarse(rows.size, int(n_c), rng)
-            w = min(int(n_c), out.shape[1])
-            out[rows, :w] = vals[:, :w]
-        return out
-
     def lattice_flat(self, n: Any, rng: np.random.Generator
                      ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`lattice_values` without padding (Nyquist lattices only), stored by phase.
+        """Joint lattice values ``x(t_r + kΔ)``, ``k = 0 … n_r − 1``, of independent rows
+        (Nyquist lattices only), unpadded and stored by phase.
 
-        Returns ``(flat, start, plane)``: lattice point ``k < n_r`` of row r is
+        The jitter at any time ``t_r + sΔ`` of row r is ``Σ_j x_j h(s − j)``
+        (:meth:`kernel_weights`), as :meth:`sample` computes it (same lattice construction and
+        error bounds).  Returns ``(flat, start, plane)``: lattice point ``k < n_r`` of row r is
         ``flat[start_r + (k mod p) plane_r + k // p]`` (``p`` = ``lattice_phases``).
         """
         if self._nyq is None:
