@@ -89,7 +89,8 @@ BLOCK_TRIALS = 1000
 #: change of the engine gives other counts for the same (scenario, trials, seed), so that
 #: stored results (``linkacq figures`` resumes from them) are never mixed across layouts.
 #: 2: HSM with OU jitter by bridge refinement; BLWGN lattices from Nyquist samples.
-STREAM_VERSION = 2
+#: 3: NLPM Simpson intervals per window rounded up to the BLWGN lattice (screening applies).
+STREAM_VERSION = 3
 #: Jitter excursions beyond TAIL_SIGMA per-axis RMS are neglected when selecting tracks and
 #: time blocks; the neglected probability is at most about K · 2Φ(−z) per trial.
 TAIL_SIGMA = 6.0
@@ -320,6 +321,29 @@ def _motion_step(spectrum, dof: int, speed: float, length: float) -> float:
     return lo
 
 
+def _lattice_commensurate(spectrum, t_int: float, m: int) -> int:
+    """Simpson intervals per NLPM window, rounded up so that the NLPM screening applies.
+
+    The sampler makes its lattice step commensurate with the Simpson step T_int/m; for BLWGN
+    jitter the window screening (``_Plan.screen``) needs that step to stay the natural
+    Nyquist-lattice step Δ (it must divide T_int).  Where T_int = n Δ, m is rounded up to a
+    multiple of n (and kept even) — more nodes, never fewer, so the accuracy is unchanged.
+    """
+    if spectrum is None:
+        return m
+    from . import noise
+
+    natural = noise.JitterSampler(spectrum)
+    if not natural.lattice_only or natural._nyq is None:
+        return m
+    n = t_int / natural.step
+    if abs(n - round(n)) > 1e-9 * n or round(n) < 1:
+        return m
+    n = int(round(n))
+    m = -(-m // n) * n
+    return m + n if m % 2 else m
+
+
 def _ladder(n):
     """Round block sizes up to a geometric ladder (ratio 2^(1/3)) to group similar trials."""
     n = np.maximum(np.asarray(n, dtype=np.int64), 1)
@@ -474,6 +498,8 @@ def _build_plan(sc) -> _Plan:
     step = min(_jitter_step(spectrum, thr.waist), _motion_step(spectrum, dof, gamma, thr.waist))
     m = max(MIN_STEPS_PER_WINDOW, int(math.ceil(t_int / step)))
     m += m % 2
+    if model == "nlpm":
+        m = _lattice_commensurate(spectrum, t_int, m)
     return _Plan(scenario=sc, spiral=spiral, thresholds=thr, spectrum=spectrum, sigma=sigma,
                  dof=dof, model=model, reach=float(reach), disk=float(disk), ray=float(ray),
                  n_tracks=n_tracks, velocity=(vx, vy), radial_velocity=v_r, dt=float(dt),

@@ -512,3 +512,22 @@ def test_theta_near_matches_the_arc_length_inversion():
     exact = theta_at_arc_length(sp.speed * times, sp.pitch)
     got = mc._theta_near(plan, times, t_ref, th_ref)
     assert np.max(np.abs(got - exact) / (1.0 + exact)) < 1e-13
+
+
+def test_simpson_steps_rounded_to_the_lattice_so_high_cut_offs_are_screened(monkeypatch):
+    """Fig. 10's f_cut = 2 Hz: the Simpson step used to pull the lattice step off the Nyquist
+    lattice (no screening, ~0.4–0.7 s per trial); m is now rounded up to a multiple of
+    T_int/Δ, and the screened run still equals the run that simulates every window."""
+    sc = preset("sec5.4-300", f_cut=2.0, integration_time=1.0, dof=1)
+    plan = mc._plan(sc)
+    # ~36 tracks × 136 nodes per window: the screening bound per trial is 6e-11 here
+    assert plan.screen is not None and plan.screen_bound < 1e-9
+    n = plan.screen["n_t"]
+    assert n == 8 and plan.steps_per_window % n == 0 and plan.steps_per_window % 2 == 0
+    on = [mc.simulate_block(sc, b, 40, 5) for b in range(2)]
+    monkeypatch.setattr(mc, "NLPM_SCREEN", False)
+    off = [mc.simulate_block(sc, b, 40, 5) for b in range(2)]
+    for a, c in zip(on, off):
+        assert (a.failures, a.detected, a.outside_scan) == (c.failures, c.detected, c.outside_scan)
+        assert np.array_equal(a.times, c.times)
+    assert sum(a.detected for a in on) > 0
