@@ -73,7 +73,8 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence
         if not flag or name in exclude:
             continue
         unit = getattr(p, "unit", "")
-        doc = (p.doc or "").split(". ")[0]
+        # argparse %-formats help texts: a literal % in a doc ("0.27 %") broke every --help
+        doc = (p.doc or "").split(". ")[0].replace("%", "%%")
         if isinstance(p, Choice):
             kind = int if all(isinstance(o, int) for o in p.objects) else str
             g.add_argument(flag, dest=name, type=kind, choices=p.objects, default=None,

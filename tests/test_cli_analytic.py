@@ -122,3 +122,17 @@ def test_bad_sigma_message_names_parameter_value_unit_range(runs):
     assert "--sigma" in msg and "-1" in msg and "µrad" in msg and ">= 0" in msg
     msg = runs[("analytic", "--rd", "-3", "--sigma", "10")].stderr
     assert "R_d" in msg and "-3" in msg and "µrad" in msg
+
+
+def test_help_of_every_sub_command_renders():
+    """argparse %-formats help texts: one doc with a literal '%' made every --help crash."""
+    from linkacq import cli
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(getattr(a, "choices", None), dict))
+    assert set(sub.choices) >= {"analytic", "scales", "tolerance", "mc", "sweep", "figures"}
+    for name, p in sub.choices.items():
+        assert "usage:" in p.format_help(), name
+    r = subprocess.run([sys.executable, "-m", "linkacq", "analytic", "--help"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "0.27 % = 3σ" in r.stdout, r.stderr[-2000:]
