@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
 import numpy as np
-from scipy import signal, special
+from scipy import special
 
 from . import analytic, spectra
 from .montecarlo import wilson_interval
@@ -823,6 +823,8 @@ def _fig6(cfg: Config, mc: MCRunner) -> Table:
     # (d) Welch PSD of a long generated 1/f² pattern
     nd = 2**15 if cfg.quick else 2**17
     xd = noise.timmer_koenig(lor, nd, dtc, cfg.rng("fig6-d"))
+    from scipy import signal  # ~0.4 s to import: not at every CLI start (commands/figures.py)
+
     f, pxx = signal.welch(xd, fs=1 / dtc, nperseg=2048)
     t.add("PSD 1/f² pattern (Welch)", f[1:], pxx[1:], panel="d")
     t.add("PSD theory", f[1:], lor.psd(f[1:]), panel="d")
