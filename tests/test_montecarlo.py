@@ -458,9 +458,15 @@ def test_nlpm_screening_never_drops_a_detecting_window(key, monkeypatch):
     sc = _screened_scenario(key)
     plan = mc._plan(sc)
     assert plan.screen is not None and plan.screen_bound < 1e-12
-    on = [mc.simulate_block(sc, b, 1000, 3) for b in range(3)]
+    _assert_screening_changes_nothing(sc, 3, 1000, 3, monkeypatch)
+
+
+def _assert_screening_changes_nothing(sc, blocks, trials, seed, monkeypatch):
+    """Blocks with and without the NLPM window screening, same stream: identical results."""
+    on = [mc.simulate_block(sc, b, trials, seed) for b in range(blocks)]
     monkeypatch.setattr(mc, "NLPM_SCREEN", False)
-    off = [mc.simulate_block(sc, b, 1000, 3) for b in range(3)]
+    off = [mc.simulate_block(sc, b, trials, seed) for b in range(blocks)]
+    monkeypatch.setattr(mc, "NLPM_SCREEN", True)
     for a, c in zip(on, off):
         assert (a.failures, a.detected, a.outside_scan) == (c.failures, c.detected, c.outside_scan)
         assert np.array_equal(a.times, c.times)
@@ -524,10 +530,4 @@ def test_simpson_steps_rounded_to_the_lattice_so_high_cut_offs_are_screened(monk
     assert plan.screen is not None and plan.screen_bound < 1e-9
     n = plan.screen["n_t"]
     assert n == 8 and plan.steps_per_window % n == 0 and plan.steps_per_window % 2 == 0
-    on = [mc.simulate_block(sc, b, 40, 5) for b in range(2)]
-    monkeypatch.setattr(mc, "NLPM_SCREEN", False)
-    off = [mc.simulate_block(sc, b, 40, 5) for b in range(2)]
-    for a, c in zip(on, off):
-        assert (a.failures, a.detected, a.outside_scan) == (c.failures, c.detected, c.outside_scan)
-        assert np.array_equal(a.times, c.times)
-    assert sum(a.detected for a in on) > 0
+    _assert_screening_changes_nothing(sc, 2, 40, 5, monkeypatch)
