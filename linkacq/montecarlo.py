@@ -90,7 +90,8 @@ BLOCK_TRIALS = 1000
 #: stored results (``linkacq figures`` resumes from them) are never mixed across layouts.
 #: 2: HSM with OU jitter by bridge refinement; BLWGN lattices from Nyquist samples.
 #: 3: NLPM Simpson intervals per window rounded up to the BLWGN lattice (screening applies).
-STREAM_VERSION = 3
+#: 4: NLPM with BLWGN on a Nyquist lattice refined p >= 2 times (T_int a multiple of its step).
+STREAM_VERSION = 4
 #: Jitter excursions beyond TAIL_SIGMA per-axis RMS are neglected when selecting tracks and
 #: time blocks; the neglected probability is at most about K · 2Φ(−z) per trial.
 TAIL_SIGMA = 6.0
@@ -321,27 +322,60 @@ def _motion_step(spectrum, dof: int, speed: float, length: float) -> float:
     return lo
 
 
-def _lattice_commensurate(spectrum, t_int: float, m: int) -> int:
-    """Simpson intervals per NLPM window, rounded up so that the NLPM screening applies.
+#: Largest Nyquist-lattice refinement p = Δ_N/Δ the NLPM screening may choose (the lattice
+#: costs ~p − 1 convolutions per Nyquist step of a trial's span, gaps between passages included).
+LATTICE_P_MAX = 12
 
-    The sampler makes its lattice step commensurate with the Simpson step T_int/m; for BLWGN
-    jitter the window screening (``_Plan.screen``) needs that step to stay the natural
-    Nyquist-lattice step Δ (it must divide T_int).  Where T_int = n Δ, m is rounded up to a
-    multiple of n (and kept even) — more nodes, never fewer, so the accuracy is unchanged.
+
+def _screen_margin(sampler, spectrum) -> float:
+    """ρ: 2-D bound on the deviation of the jitter from the linear interpolation of its
+    lattice values, exceeded at a node with probability ``SCREEN_NODE_PROB`` at most.
+
+    The deviation at offset a ∈ [0, 1) of a lattice step is Σ_j w_j(a) x_j with the kernel
+    weights minus the linear-interpolation weights; its variance v(a) = wᵀ C w (C the lattice
+    covariance) is evaluated on 401 offsets and padded by 5 % (a smooth function of a);
+    χ²₂ tail: P(|e| > ρ) = exp(−ρ²/(2 v)).  Returns ``(ρ, v_max)``.
+    """
+    k = sampler.half_width
+    taps = np.arange(-k + 1, k + 1)
+    a = np.linspace(0.0, 1.0, 401)
+    w = sampler.kernel_weights(a)                       # (401, 2K)
+    w[:, k - 1] -= 1.0 - a                              # minus the linear interpolant
+    w[:, k] -= a
+    lag = np.abs(taps[:, None] - taps[None, :]) * sampler.step
+    cov = np.asarray(spectrum.autocovariance(lag), float)
+    v = np.einsum("ai,ij,aj->a", w, cov, w)
+    v_max = 1.05 * float(v.max()) + 1e-12 * sampler.variance
+    return math.sqrt(2.0 * v_max * math.log(1.0 / SCREEN_NODE_PROB)), v_max
+
+
+def _lattice_commensurate(spectrum, t_int: float, m: int):
+    """``(m, q)``: Simpson intervals per NLPM window and the sampler's oversampling q, chosen
+    so that the NLPM window screening applies (``_Plan.screen``).
+
+    For BLWGN jitter the sampler's lattice is the Nyquist lattice refined p times,
+    Δ = Δ_N/p (q = 2p, :mod:`linkacq.noise`), and the screening needs T_int = n Δ: p is the
+    smallest of 2 … ``LATTICE_P_MAX`` with T_int p/Δ_N a whole number (a finer lattice makes
+    the screening margin smaller but costs more than it saves: measured on the Fig. 10 points,
+    f_cut 2 Hz, LSD 300 µrad/√Hz: 41 / 30 / 75 / 160 ms per trial at p = 2 / 4 / 5 / 6).  m is
+    rounded up to a multiple of n (and kept even) — more nodes, never fewer, so the accuracy
+    is unchanged.  Other jitter, or no such p: ``(m, 4.0)`` (the sampler's default).
     """
     if spectrum is None:
-        return m
+        return m, 4.0
     from . import noise
 
     natural = noise.JitterSampler(spectrum)
     if not natural.lattice_only or natural._nyq is None:
-        return m
-    n = t_int / natural.step
-    if abs(n - round(n)) > 1e-9 * n or round(n) < 1:
-        return m
-    n = int(round(n))
-    m = -(-m // n) * n
-    return m + n if m % 2 else m
+        return m, 4.0
+    step_n = natural.step * natural.lattice_phases           # Δ_N = 1/(2 f_c)
+    for p in range(2, LATTICE_P_MAX + 1):
+        n = t_int * p / step_n
+        if abs(n - round(n)) <= 1e-9 * n and round(n) >= 1:
+            n = int(round(n))
+            m = -(-m // n) * n
+            return (m + n if m % 2 else m), 2.0 * p
+    return m, 4.0
 
 
 def _ladder(n):
@@ -372,6 +406,7 @@ class _Plan:
     lim_side: int  # J
     lim_radii: np.ndarray  # R_d(n) of the 2J LIM windows
     t_end: float
+    oversampling: float = 4.0  # the sampler's q = 1/(Δ f_max) (NLPM, BLWGN: 2p)
 
     @property
     def moving(self) -> bool:
@@ -404,17 +439,7 @@ class _Plan:
         n_t = t_int / js.step
         if abs(n_t - round(n_t)) > 1e-9 * n_t or round(n_t) < 1:
             return None
-        k = js.half_width
-        taps = np.arange(-k + 1, k + 1)
-        a = np.linspace(0.0, 1.0, 401)
-        w = js.kernel_weights(a)                            # (401, 2K)
-        w[:, k - 1] -= 1.0 - a                              # minus the linear interpolant
-        w[:, k] -= a
-        lag = np.abs(taps[:, None] - taps[None, :]) * js.step
-        cov = np.asarray(self.spectrum.autocovariance(lag), float)
-        v = np.einsum("ai,ij,aj->a", w, cov, w)
-        v_max = 1.05 * float(v.max()) + 1e-12 * js.variance  # grid of a smooth function: +5 %
-        margin = math.sqrt(2.0 * v_max * math.log(1.0 / SCREEN_NODE_PROB))
+        margin, v_max = _screen_margin(js, self.spectrum)
         return {"n_t": int(round(n_t)), "margin": margin, "v_max": v_max}
 
     @property
@@ -434,7 +459,7 @@ class _Plan:
 
         hint = self.dt if self.model == "hsm" else (
             self.thresholds.integration_time / self.steps_per_window)
-        return noise.JitterSampler(self.spectrum, dt_hint=hint)
+        return noise.JitterSampler(self.spectrum, dt_hint=hint, oversampling=self.oversampling)
 
 
 def _scenario_of(scenario):
@@ -498,13 +523,14 @@ def _build_plan(sc) -> _Plan:
     step = min(_jitter_step(spectrum, thr.waist), _motion_step(spectrum, dof, gamma, thr.waist))
     m = max(MIN_STEPS_PER_WINDOW, int(math.ceil(t_int / step)))
     m += m % 2
+    q = 4.0
     if model == "nlpm":
-        m = _lattice_commensurate(spectrum, t_int, m)
+        m, q = _lattice_commensurate(spectrum, t_int, m)
     return _Plan(scenario=sc, spiral=spiral, thresholds=thr, spectrum=spectrum, sigma=sigma,
                  dof=dof, model=model, reach=float(reach), disk=float(disk), ray=float(ray),
                  n_tracks=n_tracks, velocity=(vx, vy), radial_velocity=v_r, dt=float(dt),
                  steps_per_window=m, lim_side=lim_side, lim_radii=np.asarray(lim_radii, float),
-                 t_end=spiral.t_end)
+                 t_end=spiral.t_end, oversampling=q)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -352,8 +352,10 @@ class JitterSampler:
             step = 1.0 / (q * f_max)
             if dt_hint is not None:
                 dt_hint = _positive("dt_hint", dt_hint, "s")
-                step = dt_hint / math.ceil(dt_hint / step) if dt_hint >= step else \
-                    dt_hint * math.floor(step / dt_hint)
+                # (a ratio within 1e-9 of a whole number is that number: no step lost to
+                # round-off when dt_hint divides the natural step exactly)
+                step = dt_hint / math.ceil(dt_hint / step * (1.0 - 1e-9)) if dt_hint >= step \
+                    else dt_hint * math.floor(step / dt_hint * (1.0 + 1e-9))
             self.step = step
             if dt_hint is not None:
                 # grid of the hinted times: Δ/n_ph (n_ph phases per lattice step, see _grid_rows)

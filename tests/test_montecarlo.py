@@ -442,6 +442,9 @@ SCREENED = {
     "2dof-velocity": dict(**SMALL, model="nlpm", dof=2, psd_shape="blwgn", f_cut=0.25,
                           level_kind="rms", rms=80.0, target_velocity_x=0.4,
                           target_velocity_y=-0.3),
+    # T_int 1 s = 0.8 Nyquist steps: the lattice is the Nyquist lattice refined p = 5 times
+    "1dof-refined": dict(**SMALL, model="nlpm", dof=1, psd_shape="blwgn", f_cut=0.4,
+                         level_kind="rms", rms=70.0),
 }
 
 
@@ -474,10 +477,11 @@ def _assert_screening_changes_nothing(sc, blocks, trials, seed, monkeypatch):
 
 
 @pytest.mark.slow
-def test_nlpm_screened_path_agrees_with_sampled_path(monkeypatch):
-    """BM1: the screened path (lattice + screening) and the general path (JitterSampler.sample
-    at every node of every window) estimate the same P_fail and mean detection time."""
-    sc = _screened_scenario("BM1")
+@pytest.mark.parametrize("key", ["BM1", "1dof-refined"])
+def test_nlpm_screened_path_agrees_with_sampled_path(key, monkeypatch):
+    """The screened path (lattice + screening) and the general path (JitterSampler.sample at
+    every node of every window) estimate the same P_fail and mean detection time."""
+    sc = _screened_scenario(key)
     n = 20000
     fast = mc.run(sc, n, 21, executor="serial")
     monkeypatch.setattr(mc._Plan, "screen", property(lambda self: None))
@@ -531,3 +535,24 @@ def test_simpson_steps_rounded_to_the_lattice_so_high_cut_offs_are_screened(monk
     n = plan.screen["n_t"]
     assert n == 8 and plan.steps_per_window % n == 0 and plan.steps_per_window % 2 == 0
     _assert_screening_changes_nothing(sc, 2, 40, 5, monkeypatch)
+
+
+@pytest.mark.parametrize("f_cut, t_int, p", [(1.4, 1.0, 5), (1.4, 2.0, 5), (0.6, 1.0, 5),
+                                             (0.25, 1.0, 2), (2.0, 2.0, 2), (0.125, 2.0, 2)])
+def test_lattice_refined_until_it_divides_the_integration_time(f_cut, t_int, p):
+    """T_int must be a whole number of lattice steps Δ_N/p for the screening: p is the smallest
+    such refinement of the Nyquist lattice (Fig. 10's 1.4 Hz points were unscreened with p = 2,
+    0.08–0.16 s per trial)."""
+    sc = preset("sec5.4-300", f_cut=f_cut, integration_time=t_int, dof=1)
+    plan = mc._plan(sc)
+    js = plan.sampler
+    assert plan.screen is not None and js.lattice_phases == p
+    assert js.step == pytest.approx(1.0 / (2.0 * f_cut * p), rel=1e-12)
+    assert plan.screen["n_t"] == round(t_int / js.step) and plan.steps_per_window % plan.screen["n_t"] == 0
+
+
+def test_refined_lattice_screening_never_drops_a_detecting_window(monkeypatch):
+    """Fig. 10(b), f_cut = 1.4 Hz, 2 dof (p = 5): screened == every window, same stream."""
+    sc = preset("sec5.4-300", f_cut=1.4, integration_time=1.0, dof=2)
+    assert mc._plan(sc).sampler.lattice_phases == 5
+    _assert_screening_changes_nothing(sc, 2, 30, 8, monkeypatch)
