@@ -118,6 +118,11 @@ SCREEN_NODE_PROB = 1e-16
 #: Switch of the screening (off: every window of the screened path is simulated; the tests
 #: compare both on the same random stream).
 NLPM_SCREEN = True
+#: HSM with BLWGN jitter samples the beam at the points of the exact Nyquist lattice
+#: (`_hsm_on_lattice`); False: the general path (JitterSampler.sample at the dt grid; tests).
+HSM_LATTICE = True
+#: ... and skips the groups of lattice steps that provably miss R_d (exact; False: tests).
+HSM_SCREEN = True
 #: Growth factor of the bucket size ladder (block lengths are rounded up to it).
 _BUCKET_RATIO = 2.0 ** (1.0 / 3.0)
 _Z95 = 1.959963984540054
@@ -378,6 +383,26 @@ def _lattice_commensurate(spectrum, t_int: float, m: int):
     return m, 4.0
 
 
+def _hsm_lattice_step(spectrum, dt: float):
+    """``(dt', q)``: the HSM sample step and the sampler's oversampling.
+
+    For BLWGN jitter the HSM samples the beam on the Nyquist lattice refined p times,
+    dt' = Δ_N/p <= dt with the smallest such p >= 2 (q = 2p): there the sampler's values are
+    the exact lattice values themselves (no interpolation kernel), and a step <= dt keeps the
+    accuracy of the piecewise-linear path.  Other jitter: ``(dt, 4.0)``.
+    """
+    if spectrum is None:
+        return dt, 4.0
+    from . import noise
+
+    natural = noise.JitterSampler(spectrum)
+    if not natural.lattice_only or natural._nyq is None:
+        return dt, 4.0
+    step_n = natural.step * natural.lattice_phases           # Δ_N = 1/(2 f_c)
+    p = max(2, math.ceil(step_n / dt * (1.0 - 1e-12)))
+    return step_n / p, 2.0 * p
+
+
 def _ladder(n):
     """Round block sizes up to a geometric ladder (ratio 2^(1/3)) to group similar trials."""
     n = np.maximum(np.asarray(n, dtype=np.int64), 1)
@@ -441,6 +466,16 @@ class _Plan:
             return None
         margin, v_max = _screen_margin(js, self.spectrum)
         return {"n_t": int(round(n_t)), "margin": margin, "v_max": v_max}
+
+    @functools.cached_property
+    def hsm_lattice(self) -> bool:
+        """Whether the HSM samples the beam at the points of the exact BLWGN lattice (its step
+        is the plan's ``dt``, see `_hsm_lattice_step`)."""
+        if self.model != "hsm" or self.spectrum is None:
+            return False
+        js = self.sampler
+        return bool(js.lattice_only and js._nyq is not None
+                    and abs(js.step - self.dt) <= 1e-12 * self.dt)
 
     @property
     def screen_bound(self) -> float:
@@ -526,6 +561,8 @@ def _build_plan(sc) -> _Plan:
     q = 4.0
     if model == "nlpm":
         m, q = _lattice_commensurate(spectrum, t_int, m)
+    elif model == "hsm":
+        dt, q = _hsm_lattice_step(spectrum, dt)
     return _Plan(scenario=sc, spiral=spiral, thresholds=thr, spectrum=spectrum, sigma=sigma,
                  dof=dof, model=model, reach=float(reach), disk=float(disk), ray=float(ray),
                  n_tracks=n_tracks, velocity=(vx, vy), radial_velocity=v_r, dt=float(dt),
@@ -682,6 +719,144 @@ def _hsm_bucket(plan, p0, vel, t_lo, t_hi, valid, n_samp, rng):
     # samples outside the scan are pushed far away so they never count
     rx = np.where(ok, rx, 1e30)
     return detection.hsm_first_contact(rx, ry, flat_t, plan.thresholds.detection_radius, step_ok)
+
+
+def _hsm_on_lattice(plan, p0, vel, t_lo, t_hi, valid, rng):
+    """HSM with BLWGN jitter: the beam sampled at the points of each trial's exact lattice.
+
+    The jitter of a trial (and axis) is drawn on its lattice, step Δ = ``plan.dt`` (the Nyquist
+    lattice refined p times, `_hsm_lattice_step`), over the span of its tracks' arcs
+    (:meth:`~linkacq.noise.JitterSampler.lattice_flat`: exact joint values, gaps between the
+    passages included).  Each track's samples are the lattice points covering its arc
+    [t_lo, t_hi], and the hard-sphere test runs on the piecewise-linear path through them
+    (`detection.hsm_first_contact`), as on the dense path with step Δ; no interpolation
+    kernel is evaluated.
+
+    Screening (exact): the nominal angle θ is converged only at every p-th sample t_j; for a
+    sample t_i in [t_j, t_j + pΔ] the beam − target vector D_i is approximated by
+    D̃_i = N(θ_j) + R(θ_j) Y_i − T(t_i) (N nominal, R the (ê_r, ê_θ) frame, Y_i the jitter, T the
+    target), with |D_i − D̃_i| <= e_i = (γ + |Y_i| ω_j)(t_i − t_j): the spiral's arc length
+    bounds |N(θ_i) − N(θ_j)| and ω = dθ/dt decreases along it.  On a step of the piecewise-
+    linear path the distance is at least min(|D_i|, |D_{i+1}|) − |D_{i+1} − D_i|/2, bounded
+    below through D̃ and e.  Groups of p steps whose bound exceeds R_d cannot detect and are
+    skipped; the others are evaluated exactly (θ at every sample).  No probability is
+    neglected: the result equals the unscreened path's on the same stream.
+    """
+    js = plan.sampler
+    sp = plan.spiral
+    b = valid.shape[0]
+    hit = np.zeros(b, bool)
+    t_first = np.full(b, np.inf)
+    tr, tk = np.nonzero(valid)
+    if tr.size == 0:
+        return hit, np.full(b, np.nan)
+    step = js.step
+    rd = plan.thresholds.detection_radius
+    lo, hi = t_lo[tr, tk], t_hi[tr, tk]
+    origin = np.full(b, np.inf)
+    np.minimum.at(origin, tr, lo)
+    end = np.full(b, -np.inf)
+    np.maximum.at(end, tr, hi)
+    origin = np.where(np.isfinite(origin), origin, 0.0)
+    end = np.maximum(np.where(np.isfinite(end), end, 0.0), origin)
+    n_lat = np.ceil((end - origin) / step).astype(np.int64) + 2
+    y_r, st, _ = js.lattice_flat(n_lat, rng, by_phase=False)      # point k: y[st + k]
+    y_t = js.lattice_flat(n_lat, rng, by_phase=False)[0] if plan.dof == 2 else None
+    p = js.lattice_phases
+    a = np.floor((lo - origin[tr]) / step).astype(np.int64)        # first sample of a track
+    n = np.minimum(np.ceil((hi - origin[tr]) / step).astype(np.int64) + 1, n_lat[tr]) - a
+    n_grp = np.maximum(-(-(n - 1) // p), 1)                        # groups of p steps
+    size = _ladder(n_grp)
+    for s in np.unique(size):
+        g = np.flatnonzero(size == s)
+        rows = tr[g]
+        n_s = int(s) * p + 1
+        pt = a[g, None] + np.arange(n_s)
+        ok = pt < (a[g] + n[g])[:, None]
+        pt = np.minimum(pt, (n_lat[rows] - 1)[:, None])
+        times = origin[rows, None] + pt * step
+        ok &= (times >= 0.0) & (times <= plan.t_end)
+        tt = np.clip(times, 0.0, plan.t_end)
+        flat = st[rows, None] + pt
+        j_r = np.take(y_r, flat)
+        j_t = np.take(y_t, flat) if y_t is not None else np.zeros_like(j_r)
+        t_ref = tt[:, ::p]                                             # (g, s + 1)
+        th_ref = _theta_at(plan, t_ref, t_ref[:, 0])
+        if HSM_SCREEN:
+            cand = _hsm_lattice_screen(plan, rows, int(s), p, tt, t_ref, th_ref, j_r, j_t, ok,
+                                       p0, vel)
+        else:
+            cand = np.ones((g.size, int(s)), bool)
+        ci, cj = np.nonzero(cand)
+        if ci.size == 0:
+            continue
+        k = cj[:, None] * p + np.arange(p + 1)                         # the group's samples
+        t_c = times[ci[:, None], k]
+        ok_c = ok[ci[:, None], k]
+        theta = _theta_near(plan, t_c, t_ref[ci, cj][:, None], th_ref[ci, cj][:, None])
+        r_c = rows[ci]
+        rx, ry = _relative(plan, theta, j_r[ci[:, None], k], j_t[ci[:, None], k], p0[r_c],
+                           vel[r_c], t_c)
+        rx = np.where(ok_c, rx, 1e30)                 # samples outside the scan never count
+        h, t = detection.hsm_first_contact(rx, ry, t_c, rd, ok_c[:, 1:] & ok_c[:, :-1])
+        hit[r_c[h]] = True
+        np.minimum.at(t_first, r_c[h], t[h])
+    return hit, np.where(hit, t_first, np.nan)
+
+
+def _hsm_lattice_screen(plan, rows, n_grp, p, tt, t_ref, th_ref, j_r, j_t, ok, p0, vel):
+    """Which groups of p lattice steps may come within R_d (bound of `_hsm_on_lattice`).
+
+    ``tt`` (g, n_grp p + 1) clipped sample times, ``t_ref``/``th_ref`` (g, n_grp + 1) the times
+    and converged θ of every p-th sample; sample i is bounded in the frame of group i // p
+    (the last one in its own, exact, frame).  Works on chunks of rows that stay in cache.
+    """
+    sp = plan.spiral
+    rd = plan.thresholds.detection_radius
+    g = rows.size
+    cand = np.empty((g, n_grp), bool)
+    chunk = max(1, (1 << 15) // (n_grp * p + 1))
+    for r0 in range(0, g, chunk):
+        r1 = min(g, r0 + chunk)
+        sl = slice(r0, r1)
+        m = r1 - r0
+        th = th_ref[sl]
+        c, sn = np.cos(th), np.sin(th)
+        om = sp.angular_rate(th)
+        pr, vr = p0[rows[sl]], vel[rows[sl]]
+        tq = tt[sl]
+        tx = pr[:, 0, None] + vr[:, 0, None] * tq              # target (g, n)
+        ty = pr[:, 1, None] + vr[:, 1, None] * tq
+        jr, jt = j_r[sl], j_t[sl]
+        dx = np.empty_like(tq)
+        dy = np.empty_like(tq)
+        err = np.empty_like(tq)
+
+        head = slice(0, n_grp * p)
+        for out, fn in ((dx, lambda r, t_: r * c[:, :n_grp, None] - t_ * sn[:, :n_grp, None]),
+                        (dy, lambda r, t_: r * sn[:, :n_grp, None] + t_ * c[:, :n_grp, None])):
+            rad = sp.a * th[:, :n_grp, None] + jr[:, head].reshape(m, n_grp, p)
+            out[:, head] = fn(rad, jt[:, head].reshape(m, n_grp, p)).reshape(m, -1)
+        rad = sp.a * th[:, -1] + jr[:, -1]
+        dx[:, -1] = rad * c[:, -1] - jt[:, -1] * sn[:, -1]
+        dy[:, -1] = rad * sn[:, -1] + jt[:, -1] * c[:, -1]
+        dx -= tx
+        dy -= ty
+        mag = np.sqrt(jr * jr + jt * jt)
+        err[:, head] = ((sp.speed + mag[:, head].reshape(m, n_grp, p) * om[:, :n_grp, None])
+                        * (tq[:, head].reshape(m, n_grp, p) - t_ref[sl, :n_grp, None])).reshape(m, -1)
+        err[:, -1] = 0.0
+        lb = np.sqrt(dx * dx + dy * dy)
+        lb -= err
+        lb[~ok[sl]] = 1e30
+        ex, ey = np.diff(dx, axis=1), np.diff(dy, axis=1)
+        seg = np.sqrt(ex * ex + ey * ey)
+        seg += err[:, 1:]
+        seg += err[:, :-1]
+        seg *= -0.5
+        seg += np.minimum(lb[:, 1:], lb[:, :-1])
+        cand[sl] = seg.reshape(m, n_grp, p).min(axis=2) <= rd
+    return cand
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1233,6 +1408,8 @@ def _simulate_inside(plan: _Plan, p0, u, rng):
     th_lo, th_hi, valid = _track_arcs(plan, theta, r_t)
     sp = plan.spiral
     t_lo, t_hi = sp.time_at(th_lo), sp.time_at(th_hi)
+    if plan.model == "hsm" and plan.hsm_lattice and HSM_LATTICE:
+        return _hsm_on_lattice(plan, p0, vel, t_lo, t_hi, valid, rng)
     if plan.model == "hsm":
         valid, t_lo, t_hi = _valid_first(valid, t_lo, t_hi)
         need = np.where(valid, np.ceil((t_hi - t_lo) / plan.dt).astype(np.int64) + 2, 0).max(axis=1)

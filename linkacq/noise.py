@@ -692,7 +692,7 @@ class JitterSampler:
         and :meth:`kernel_weights` reproduce :meth:`sample` exactly."""
         return self._band_cov is not None and not self._ou
 
-    def lattice_flat(self, n: Any, rng: np.random.Generator
+    def lattice_flat(self, n: Any, rng: np.random.Generator, *, by_phase: bool = True
                      ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint lattice values ``x(t_r + kΔ)``, ``k = 0 … n_r − 1``, of independent rows
         (Nyquist lattices only), unpadded and stored by phase.
@@ -700,7 +700,8 @@ class JitterSampler:
         The jitter at any time ``t_r + sΔ`` of row r is ``Σ_j x_j h(s − j)``
         (:meth:`kernel_weights`), as :meth:`sample` computes it (same lattice construction and
         error bounds).  Returns ``(flat, start, plane)``: lattice point ``k < n_r`` of row r is
-        ``flat[start_r + (k mod p) plane_r + k // p]`` (``p`` = ``lattice_phases``).
+        ``flat[start_r + (k mod p) plane_r + k // p]`` (``p`` = ``lattice_phases``);
+        ``by_phase=False``: in natural order, ``flat[start_r + k]`` (same random stream).
         """
         if self._nyq is None:
             raise ValueError("lattice_flat: only for the BLWGN (Nyquist) lattice")
@@ -719,7 +720,7 @@ class JitterSampler:
         plane = np.zeros(n.size, np.int64)
         for n_c, rows, stride, off in groups:
             block = flat[off:off + rows.size * stride].reshape(rows.size, stride)
-            self._coarse_nyquist(rows.size, n_c, rng, out=block, phase_major=True)
+            self._coarse_nyquist(rows.size, n_c, rng, out=block, phase_major=by_phase)
             start[rows] = off + stride * np.arange(rows.size)
             plane[rows] = stride // self._nyq["p"]
         return flat, start, plane

@@ -556,3 +556,107 @@ def test_refined_lattice_screening_never_drops_a_detecting_window(monkeypatch):
     sc = preset("sec5.4-300", f_cut=1.4, integration_time=1.0, dof=2)
     assert mc._plan(sc).sampler.lattice_phases == 5
     _assert_screening_changes_nothing(sc, 2, 30, 8, monkeypatch)
+
+
+# --- HSM with BLWGN: the beam sampled on the exact lattice, screened -------------------------
+HSM_LATTICE = {
+    "2dof": dict(**SMALL, model="hsm", dof=2, psd_shape="blwgn", f_cut=0.3, level_kind="rms",
+                 rms=60.0),
+    "1dof-drift": dict(**SMALL, model="hsm", dof=1, psd_shape="blwgn", f_cut=0.5,
+                       level_kind="rms", rms=60.0, drift_per_rev=40.0),
+    "2dof-velocity": dict(**SMALL, model="hsm", dof=2, psd_shape="blwgn", f_cut=0.25,
+                          level_kind="rms", rms=80.0, target_velocity_x=0.4,
+                          target_velocity_y=-0.3),
+    # small cone: many targets near the centre (θ ≈ 0, fast rotation) and near R_max
+    "near-centre": dict(sigma_uc=150.0, track_pitch=300.0, scan_radius=500.0, model="hsm",
+                        dof=2, psd_shape="blwgn", f_cut=0.8, level_kind="rms", rms=70.0),
+}
+
+
+def _hsm_blocks(sc, blocks, trials, seed):
+    return [mc.simulate_block(sc, b, trials, seed) for b in range(blocks)]
+
+
+def _same_blocks(x, y):
+    """Identical counts; detection times equal to round-off (numpy's vectorised sin/cos/sqrt
+    may differ in the last bit between array lengths, and the two runs batch differently)."""
+    return all((a.failures, a.detected, a.outside_scan) == (c.failures, c.detected, c.outside_scan)
+               and np.allclose(a.times, c.times, rtol=1e-12, atol=0.0) for a, c in zip(x, y))
+
+
+@pytest.mark.parametrize("key", sorted(HSM_LATTICE))
+def test_hsm_lattice_screening_changes_nothing_on_one_stream(key, monkeypatch):
+    """Groups of lattice steps are skipped only where the bound proves they miss R_d: on the
+    same stream every count and detection time equals the run that evaluates every step."""
+    sc = Scenario(**HSM_LATTICE[key])
+    plan = mc._plan(sc)
+    assert plan.hsm_lattice
+    on = _hsm_blocks(sc, 3, 600, 7)
+    monkeypatch.setattr(mc, "HSM_SCREEN", False)
+    off = _hsm_blocks(sc, 3, 600, 7)
+    assert _same_blocks(on, off)
+    assert sum(a.detected for a in on) > 0 and sum(a.failures for a in on) > 0
+
+
+def test_hsm_lattice_screening_is_not_vacuous_and_a_wrong_bound_is_caught(monkeypatch):
+    """The screening skips most groups (BM1-like geometry), and the equality test above can
+    fail: dropping candidate groups at random changes the counts."""
+    sc = Scenario(**HSM_LATTICE["2dof"])
+    orig = mc._hsm_lattice_screen
+    share = []
+
+    def spy(*a):
+        cand = orig(*a)
+        share.append(cand.mean())
+        return cand
+
+    monkeypatch.setattr(mc, "_hsm_lattice_screen", spy)
+    ref = _hsm_blocks(sc, 2, 600, 3)
+    assert 0.0 < np.mean(share) < 0.5
+    rng = np.random.default_rng(0)
+    monkeypatch.setattr(mc, "_hsm_lattice_screen", lambda *a: orig(*a) & (rng.random() < 0.5))
+    assert not _same_blocks(ref, _hsm_blocks(sc, 2, 600, 3))
+
+
+@pytest.mark.parametrize("shape, lattice", [("blwgn", True), ("lorentz", False),
+                                            ("powerlaw", False)])
+def test_hsm_lattice_step_is_a_refined_nyquist_step_no_longer_than_dt(shape, lattice):
+    kw = dict(psd_shape=shape, f_cut=2.0, f_rolloff=0.05, f_low=0.01, f_high=1.0)
+    sc = preset("sec5.4-150", model="hsm", dof=1, **kw)
+    plan = mc._plan(sc)
+    assert plan.hsm_lattice is lattice
+    if lattice:
+        p = plan.sampler.lattice_phases
+        assert plan.dt == pytest.approx(1.0 / (2.0 * 2.0 * p), rel=1e-12)
+        # p is the smallest refinement not coarser than the accuracy step of the dense path
+        rd = plan.thresholds.detection_radius
+        dt0 = min(mc._jitter_step(plan.spectrum, rd), mc.MOTION_TOL * rd / sc.scan_speed)
+        assert plan.dt <= dt0 < 1.0 / (2.0 * 2.0 * (p - 1))
+
+
+@pytest.mark.slow
+def test_hsm_lattice_path_agrees_with_dense_path(monkeypatch):
+    """The lattice path and the general dense path (JitterSampler.sample at the same dt grid,
+    interpolation kernel) estimate the same P_fail and mean detection time (independent
+    streams, trial-count interval)."""
+    sc = Scenario(**HSM_LATTICE["2dof"])
+    n = 6000
+    a = run(sc, n, 31)
+    monkeypatch.setattr(mc, "HSM_LATTICE", False)
+    b = run(sc, n, 32)
+    ok, tol = agree(a.p_fail, a.inside, b.p_fail, b.inside)
+    assert ok, (a.p_fail, b.p_fail, tol)
+    assert 0.015 < a.p_fail < 0.6
+    sd = math.sqrt(0.5 * (np.var(a.detection_times) + np.var(b.detection_times)))
+    assert abs(a.detection_time_mean - b.detection_time_mean) <= 4 * sd * math.sqrt(
+        1 / a.detected + 1 / b.detected)
+
+
+def test_fig10_hsm_screened_at_high_jitter(monkeypatch):
+    """Fig. 10(b)'s costliest HSM point (LSD 300 µrad/√Hz, f_cut 2 Hz, p = 10): screened ==
+    every step on the same stream."""
+    sc = preset("sec5.4-300", f_cut=2.0, model="hsm", dof=1)
+    assert mc._plan(sc).sampler.lattice_phases == 10
+    on = _hsm_blocks(sc, 1, 40, 2)
+    monkeypatch.setattr(mc, "HSM_SCREEN", False)
+    assert _same_blocks(on, _hsm_blocks(sc, 1, 40, 2))
