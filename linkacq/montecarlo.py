@@ -21,9 +21,13 @@ phase of the integration-window lattice.  Instead of propagating the beam over t
    within a passage (Sec. 4.2) are exact.  LIM window means come jointly for all windows of
    all tracks from :func:`linkacq.noise.sample_window_means`.
    NLPM with BLWGN jitter (``_Plan.screen``): each trial's jitter is drawn once on its exact
-   Nyquist-based lattice (:meth:`linkacq.noise.JitterSampler.lattice_flat`) and every window
+   Nyquist-based lattice (:meth:`linkacq.noise.JitterSampler.lattice_flat`; refined p times
+   so that T_int is a whole number of its steps, `_lattice_commensurate`) and every window
    is screened by a rigorous distance bound (see :func:`_nlpm_screened`); only windows that
    can detect get Simpson nodes, interpolated exactly from the same lattice.
+   HSM with BLWGN jitter (`_hsm_on_lattice`): the samples are the points of that lattice
+   itself, refined to a step <= dt (`_hsm_lattice_step`); groups of p steps that provably
+   stay beyond R_d are skipped (exact bound, no probability neglected).
 4. Detection on the samples with :mod:`linkacq.detection`.
 5. HSM with Ornstein–Uhlenbeck (Lorentzian) jitter (`_hsm_tree_bucket`): the dense path is
    the dt-sampled one above, but only its samples that matter are drawn.  The jitter is drawn
@@ -35,7 +39,8 @@ phase of the integration-window lattice.  Instead of propagating the beam over t
    cannot change the hit flag or the first-contact time).  The law of the result is that of
    the dense path except with probability <= 2 dof exp(−2 z²) (1e-17 at z = 4.5) per interval
    left unrefined (at most twice the trial's dt steps: ~1e-14 per trial for BM2), far below
-   ``tail_bound``.  Other spectra keep the dense path (`_hsm_bucket`).
+   ``tail_bound``.  Other spectra (power law, tabulated, sums) keep the dense path
+   (`_hsm_bucket`).
 
 Trials with similar block lengths are grouped ("buckets") so arrays stay rectangular; cost per
 trial does not grow with the scan length.
