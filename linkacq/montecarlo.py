@@ -337,7 +337,7 @@ def _motion_step(spectrum, dof: int, speed: float, length: float) -> float:
 LATTICE_P_MAX = 12
 
 
-def _screen_margin(sampler, spectrum) -> float:
+def _screen_margin(sampler, spectrum) -> tuple[float, float]:
     """ρ: 2-D bound on the deviation of the jitter from the linear interpolation of its
     lattice values, exceeded at a node with probability ``SCREEN_NODE_PROB`` at most.
 
@@ -367,7 +367,8 @@ def _lattice_commensurate(spectrum, t_int: float, m: int):
     Δ = Δ_N/p (q = 2p, :mod:`linkacq.noise`), and the screening needs T_int = n Δ: p is the
     smallest of 2 … ``LATTICE_P_MAX`` with T_int p/Δ_N a whole number (a finer lattice makes
     the screening margin smaller but costs more than it saves: measured on the Fig. 10 points,
-    f_cut 2 Hz, LSD 300 µrad/√Hz: 41 / 30 / 75 / 160 ms per trial at p = 2 / 4 / 5 / 6).  m is
+    f_cut 2 Hz, LSD 300 µrad/√Hz, 2 dof: ≈ 40 / 25 / 75 / 90–160 ms per trial at p = 2 / 4 /
+    5 / 6).  m is
     rounded up to a multiple of n (and kept even) — more nodes, never fewer, so the accuracy
     is unchanged.  Other jitter, or no such p: ``(m, 4.0)`` (the sampler's default).
     """
@@ -833,24 +834,13 @@ def _hsm_lattice_screen(plan, rows, n_grp, p, tt, t_ref, th_ref, j_r, j_t, ok, p
         tx = pr[:, 0, None] + vr[:, 0, None] * tq              # target (g, n)
         ty = pr[:, 1, None] + vr[:, 1, None] * tq
         jr, jt = j_r[sl], j_t[sl]
-        dx = np.empty_like(tq)
-        dy = np.empty_like(tq)
-        err = np.empty_like(tq)
-
-        head = slice(0, n_grp * p)
-        for out, fn in ((dx, lambda r, t_: r * c[:, :n_grp, None] - t_ * sn[:, :n_grp, None]),
-                        (dy, lambda r, t_: r * sn[:, :n_grp, None] + t_ * c[:, :n_grp, None])):
-            rad = sp.a * th[:, :n_grp, None] + jr[:, head].reshape(m, n_grp, p)
-            out[:, head] = fn(rad, jt[:, head].reshape(m, n_grp, p)).reshape(m, -1)
-        rad = sp.a * th[:, -1] + jr[:, -1]
-        dx[:, -1] = rad * c[:, -1] - jt[:, -1] * sn[:, -1]
-        dy[:, -1] = rad * sn[:, -1] + jt[:, -1] * c[:, -1]
-        dx -= tx
-        dy -= ty
-        mag = np.sqrt(jr * jr + jt * jt)
-        err[:, head] = ((sp.speed + mag[:, head].reshape(m, n_grp, p) * om[:, :n_grp, None])
-                        * (tq[:, head].reshape(m, n_grp, p) - t_ref[sl, :n_grp, None])).reshape(m, -1)
-        err[:, -1] = 0.0
+        # frame of each sample: its group's first sample (the last sample: its own)
+        grp = np.minimum(np.arange(tq.shape[1]) // p, n_grp)
+        c, sn, om, th, t0 = c[:, grp], sn[:, grp], om[:, grp], th[:, grp], t_ref[sl][:, grp]
+        rad = sp.a * th + jr
+        dx = rad * c - jt * sn - tx
+        dy = rad * sn + jt * c - ty
+        err = (sp.speed + np.sqrt(jr * jr + jt * jt) * om) * (tq - t0)
         lb = np.sqrt(dx * dx + dy * dy)
         lb -= err
         lb[~ok[sl]] = 1e30
