@@ -359,6 +359,19 @@ def _screen_margin(sampler, spectrum) -> tuple[float, float]:
     return math.sqrt(2.0 * v_max * math.log(1.0 / SCREEN_NODE_PROB)), v_max
 
 
+def _nyquist_step(spectrum):
+    """Δ_N = 1/(2 f_c) [s] where the jitter is sampled on the exact BLWGN Nyquist lattice
+    (:mod:`linkacq.noise`), else None."""
+    if spectrum is None:
+        return None
+    from . import noise
+
+    natural = noise.JitterSampler(spectrum)
+    if not natural.lattice_only or natural._nyq is None:
+        return None
+    return natural.step * natural.lattice_phases
+
+
 def _lattice_commensurate(spectrum, t_int: float, m: int):
     """``(m, q)``: Simpson intervals per NLPM window and the sampler's oversampling q, chosen
     so that the NLPM window screening applies (``_Plan.screen``).
@@ -372,14 +385,9 @@ def _lattice_commensurate(spectrum, t_int: float, m: int):
     rounded up to a multiple of n (and kept even) — more nodes, never fewer, so the accuracy
     is unchanged.  Other jitter, or no such p: ``(m, 4.0)`` (the sampler's default).
     """
-    if spectrum is None:
+    step_n = _nyquist_step(spectrum)
+    if step_n is None:
         return m, 4.0
-    from . import noise
-
-    natural = noise.JitterSampler(spectrum)
-    if not natural.lattice_only or natural._nyq is None:
-        return m, 4.0
-    step_n = natural.step * natural.lattice_phases           # Δ_N = 1/(2 f_c)
     for p in range(2, LATTICE_P_MAX + 1):
         n = t_int * p / step_n
         if abs(n - round(n)) <= 1e-9 * n and round(n) >= 1:
@@ -397,14 +405,9 @@ def _hsm_lattice_step(spectrum, dt: float):
     the exact lattice values themselves (no interpolation kernel), and a step <= dt keeps the
     accuracy of the piecewise-linear path.  Other jitter: ``(dt, 4.0)``.
     """
-    if spectrum is None:
+    step_n = _nyquist_step(spectrum)
+    if step_n is None:
         return dt, 4.0
-    from . import noise
-
-    natural = noise.JitterSampler(spectrum)
-    if not natural.lattice_only or natural._nyq is None:
-        return dt, 4.0
-    step_n = natural.step * natural.lattice_phases           # Δ_N = 1/(2 f_c)
     p = max(2, math.ceil(step_n / dt * (1.0 - 1e-12)))
     return step_n / p, 2.0 * p
 
