@@ -388,9 +388,15 @@ def test_hsm_bridge_engine_agrees_with_dense_path(monkeypatch):
     a = run(sc, n, 21)
     monkeypatch.setattr(mc, "_ou_bridge", lambda plan, **k: None)
     b = run(sc, n, 22)
+    _assert_estimates_agree(a, b)
+    assert 0.1 < a.p_fail < 0.25
+
+
+def _assert_estimates_agree(a, b):
+    """Two independent runs: P_fail and the mean detection time within the trial-count
+    intervals (4 standard errors)."""
     ok, tol = agree(a.p_fail, a.inside, b.p_fail, b.inside)
     assert ok, (a.p_fail, b.p_fail, tol)
-    assert 0.1 < a.p_fail < 0.25
     sd = math.sqrt(0.5 * (np.var(a.detection_times) + np.var(b.detection_times)))
     assert abs(a.detection_time_mean - b.detection_time_mean) <= 4 * sd * math.sqrt(
         1 / a.detected + 1 / b.detected)
@@ -644,12 +650,8 @@ def test_hsm_lattice_path_agrees_with_dense_path(monkeypatch):
     a = run(sc, n, 31)
     monkeypatch.setattr(mc, "HSM_LATTICE", False)
     b = run(sc, n, 32)
-    ok, tol = agree(a.p_fail, a.inside, b.p_fail, b.inside)
-    assert ok, (a.p_fail, b.p_fail, tol)
+    _assert_estimates_agree(a, b)
     assert 0.015 < a.p_fail < 0.6
-    sd = math.sqrt(0.5 * (np.var(a.detection_times) + np.var(b.detection_times)))
-    assert abs(a.detection_time_mean - b.detection_time_mean) <= 4 * sd * math.sqrt(
-        1 / a.detected + 1 / b.detected)
 
 
 def test_fig10_hsm_screened_at_high_jitter(monkeypatch):
