@@ -1298,14 +1298,23 @@ def _screened_energies(plan, p0, vel, cr, a_c, lat, t_ref, th_ref, y_r, y_t):
     wts = np.zeros((m + 1, width))
     np.put_along_axis(wts, n_i[:, None] + np.arange(2 * kh), js.kernel_weights(np.maximum(f - n_i, 0.0)),
                       axis=1)
-    gather = _lattice_index(lat, cr[:, None], (a_c - kh + 1)[:, None] + np.arange(width))
-    j_r = np.take(y_r, gather) @ wts.T
-    j_t = np.take(y_t, gather) @ wts.T if plan.dof == 2 else np.zeros_like(j_r)
-    times = t_ref[:, None] + np.arange(m + 1) * (t_int / m)
-    theta = _theta_near(plan, times, t_ref[:, None], th_ref[:, None])
-    rx, ry = _relative(plan, theta, j_r, j_t, p0[cr], vel[cr], times)
-    inten = detection.gaussian_intensity(rx * rx + ry * ry, plan.thresholds.waist)
-    return (inten @ detection.simpson_weights(m)) * (t_int / (3.0 * m))
+    simpson = detection.simpson_weights(m) * (t_int / (3.0 * m))
+    offs = np.arange(m + 1) * (t_int / m)
+    energy = np.empty(cr.size)
+    # in chunks of ~64k nodes: the temporaries stay in cache (high jitter: ~500 windows of
+    # ~200 nodes per trial survive the screening)
+    chunk = max(1, (1 << 16) // (m + 1))
+    for s in range(0, cr.size, chunk):
+        c = slice(s, s + chunk)
+        rows = cr[c]
+        gather = _lattice_index(lat, rows[:, None], (a_c[c] - kh + 1)[:, None] + np.arange(width))
+        j_r = np.take(y_r, gather) @ wts.T
+        j_t = np.take(y_t, gather) @ wts.T if plan.dof == 2 else np.zeros_like(j_r)
+        times = t_ref[c, None] + offs
+        theta = _theta_near(plan, times, t_ref[c, None], th_ref[c, None])
+        rx, ry = _relative(plan, theta, j_r, j_t, p0[rows], vel[rows], times)
+        energy[c] = detection.gaussian_intensity(rx * rx + ry * ry, plan.thresholds.waist) @ simpson
+    return energy
 
 
 def _closest_approach(plan, theta, p0, vel):
