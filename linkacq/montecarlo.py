@@ -1216,9 +1216,13 @@ def _nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     size = _ladder(n_w)
     parts = []
     for s in np.unique(size):
-        g = np.flatnonzero(size == s)
-        parts.append(_screen_tracks(plan, int(s), tr[g], lo_w[g], n_w[g], w_min, origin, lat,
-                                    n_lat, start[g], th_start[g], p0, vel, y_r, y_t))
+        g_all = np.flatnonzero(size == s)
+        # rows in chunks of ~64k lattice points: the temporaries stay in cache
+        rows_per = max(1, (1 << 16) // (int(s) * n_t + 1))
+        for c in range(0, g_all.size, rows_per):
+            g = g_all[c:c + rows_per]
+            parts.append(_screen_tracks(plan, int(s), tr[g], lo_w[g], n_w[g], w_min, origin,
+                                        lat, n_lat, start[g], th_start[g], p0, vel, y_r, y_t))
     cr, win_c, a_c, t_ref, th_ref = (np.concatenate(x) for x in zip(*parts))
     if cr.size:
         energy = _screened_energies(plan, p0, vel, cr, a_c, lat, t_ref, th_ref, y_r, y_t)
