@@ -1393,15 +1393,20 @@ def _min_claim(t, name, panel, f_expect):
     rises = _lower(_point(d, i), _point(d, idx[-1])) if i != idx[-1] else "differs"
     near = f_expect / 1.8 <= d["x"][i] <= f_expect * 1.8
     zero_min = d["y"][i] * d["trials"][i] < 1  # no failure at the minimum: location uncertain
+    # the grid point nearest f_min, and the points whose 95 % interval overlaps the minimum's
+    jf = idx[np.argmin(np.abs(np.log(d["x"][idx] / f_expect)))]
+    tied = idx[d["y_lo"][idx] <= d["y_hi"][i]]
     if near and rises == "agrees":
         v = "agrees"
-    elif rises == "differs" and not zero_min:
-        v = "differs"
+    elif (rises == "differs" or _lower(_point(d, i), _point(d, jf)) == "agrees") and not zero_min:
+        v = "differs"          # no rise, or a minimum clearly below the point at f_min
     else:
         v = "inconclusive"
     return Claim(10, f"min-{panel}-{name}", f"({panel}) {name}: minimum near f_min = "
                  f"{f_expect:.3g} Hz, rising beyond", v,
                  {"f_cut of the minimum [Hz]": d["x"][i], "P_min": d["y"][i],
+                  "f_cut tied with the minimum (95 % intervals overlap) [Hz]":
+                      [float(x) for x in d["x"][tied]],
                   "P at 2 Hz": d["y"][idx[-1]]})
 
 

@@ -360,3 +360,25 @@ def test_resumed_run_reuses_recorded_points_and_gives_the_same_numbers(tmp_path)
                      [11])["mc_resumed"] == 0
     fresh = F.run_all(tmp_path, cfg, [11], resume=False)
     assert fresh["mc_resumed"] == 0 and (tmp_path / "fig11.csv").read_text() == csv1
+
+
+def test_fig10_minimum_claim_follows_the_counts():
+    """A minimum at f_min that rises beyond agrees; one clearly below the f_min point elsewhere
+    differs; a flat minimum whose argmin lies off f_min, tied with the f_min point, is
+    inconclusive (the tied points are reported)."""
+    n = 60_000
+    f = [0.25, 0.4, 0.6, 0.8, 1.0, 1.4, 2.0]
+    at = _mc_table({"NLPM-1dof 1 s": [(x, p, n) for x, p in
+                                      zip(f, [0.007, 0.0008, 0.002, 0.003, 0.004, 0.006, 0.015])]})
+    assert F._min_claim(at, "NLPM-1dof 1 s", "", 0.405).verdict == "agrees"
+    away = _mc_table({"NLPM-1dof 1 s": [(x, p, n) for x, p in
+                                        zip(f, [0.007, 0.004, 0.002, 0.0008, 0.002, 0.006, 0.015])]})
+    assert F._min_claim(away, "NLPM-1dof 1 s", "", 0.405).verdict == "differs"
+    flat = _mc_table({"NLPM-1dof 1 s": [(x, p, n) for x, p in
+                                        zip(f, [0.007, 0.00095, 0.0009, 0.0008, 0.001, 0.0025, 0.015])]})
+    c = F._min_claim(flat, "NLPM-1dof 1 s", "", 0.405)
+    assert c.verdict == "inconclusive"
+    assert c.numbers["f_cut tied with the minimum (95 % intervals overlap) [Hz]"] == [0.4, 0.6, 0.8, 1.0]
+    never = _mc_table({"NLPM-1dof 1 s": [(x, p, n) for x, p in
+                                         zip(f, [0.007, 0.003, 0.002, 0.0015, 0.001, 0.0008, 0.0005])]})
+    assert F._min_claim(never, "NLPM-1dof 1 s", "", 0.405).verdict == "differs"
