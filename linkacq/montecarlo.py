@@ -95,7 +95,8 @@ BLOCK_TRIALS = 1000
 #: stored results (``linkacq figures`` resumes from them) are never mixed across layouts.
 #: 2: HSM with OU jitter by bridge refinement; BLWGN lattices from Nyquist samples.
 #: 3: NLPM Simpson intervals per window rounded up to the BLWGN lattice (screening applies).
-#: 4: NLPM with BLWGN on a Nyquist lattice refined p >= 2 times (T_int a multiple of its step).
+#: 4: NLPM with BLWGN on a Nyquist lattice refined p >= 2 times (T_int a multiple of its step);
+#:    HSM with BLWGN sampled on that exact lattice (step Δ_N/p <= dt).
 STREAM_VERSION = 4
 #: Jitter excursions beyond TAIL_SIGMA per-axis RMS are neglected when selecting tracks and
 #: time blocks; the neglected probability is at most about K · 2Φ(−z) per trial.
