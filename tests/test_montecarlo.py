@@ -440,14 +440,17 @@ def test_hsm_bridge_tests_no_sample_after_the_scan_end(monkeypatch):
     assert np.any(times[:, 1] > plan.t_end)       # the case occurs
     assert not np.any(valid & (times[:, 1] > plan.t_end))
 # --- NLPM window screening (BLWGN on the Nyquist lattice) ------------------------------------
+#: BLWGN cases screened by both the NLPM and the HSM lattice paths (model added below)
+MOVING_BLWGN = {
+    "1dof-drift": dict(**SMALL, dof=1, psd_shape="blwgn", f_cut=0.5, level_kind="rms", rms=60.0,
+                       drift_per_rev=40.0),
+    "2dof-velocity": dict(**SMALL, dof=2, psd_shape="blwgn", f_cut=0.25, level_kind="rms",
+                          rms=80.0, target_velocity_x=0.4, target_velocity_y=-0.3),
+}
 SCREENED = {
     "BM1": dict(name="M1", model="nlpm", dof=2, psd_shape="blwgn", lsd=124.0, sided="two",
                 f_cut=0.25),
-    "1dof-drift": dict(**SMALL, model="nlpm", dof=1, psd_shape="blwgn", f_cut=0.5,
-                       level_kind="rms", rms=60.0, drift_per_rev=40.0),
-    "2dof-velocity": dict(**SMALL, model="nlpm", dof=2, psd_shape="blwgn", f_cut=0.25,
-                          level_kind="rms", rms=80.0, target_velocity_x=0.4,
-                          target_velocity_y=-0.3),
+    **{k: dict(v, model="nlpm") for k, v in MOVING_BLWGN.items()},
     # T_int 1 s = 0.8 Nyquist steps: the lattice is the Nyquist lattice refined p = 5 times
     "1dof-refined": dict(**SMALL, model="nlpm", dof=1, psd_shape="blwgn", f_cut=0.4,
                          level_kind="rms", rms=70.0),
@@ -568,11 +571,7 @@ def test_refined_lattice_screening_never_drops_a_detecting_window(monkeypatch):
 HSM_LATTICE = {
     "2dof": dict(**SMALL, model="hsm", dof=2, psd_shape="blwgn", f_cut=0.3, level_kind="rms",
                  rms=60.0),
-    "1dof-drift": dict(**SMALL, model="hsm", dof=1, psd_shape="blwgn", f_cut=0.5,
-                       level_kind="rms", rms=60.0, drift_per_rev=40.0),
-    "2dof-velocity": dict(**SMALL, model="hsm", dof=2, psd_shape="blwgn", f_cut=0.25,
-                          level_kind="rms", rms=80.0, target_velocity_x=0.4,
-                          target_velocity_y=-0.3),
+    **{k: dict(v, model="hsm") for k, v in MOVING_BLWGN.items()},
     # small cone: many targets near the centre (θ ≈ 0, fast rotation) and near R_max
     "near-centre": dict(sigma_uc=150.0, track_pitch=300.0, scan_radius=500.0, model="hsm",
                         dof=2, psd_shape="blwgn", f_cut=0.8, level_kind="rms", rms=70.0),
