@@ -22,7 +22,7 @@ from bench_mc import BENCHMARKS
 
 
 def cost(sc, trials):
-    mc.simulate_block(sc, 10**6, 50, 0)       # warm the plan and sampler caches
+    mc.simulate_block(sc, 10**6, 1000, 0)     # warm the plan and lattice-size caches (steady state)
     c, w = time.process_time(), time.perf_counter()
     r = mc.run(sc, trials, 1, executor="serial")
     return (time.process_time() - c) / trials, (time.perf_counter() - w) / trials, r
