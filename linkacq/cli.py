@@ -14,6 +14,7 @@ import argparse
 import importlib
 import json
 import math
+import re
 import sys
 from typing import Any, Sequence
 
@@ -74,7 +75,7 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence
             continue
         unit = getattr(p, "unit", "")
         # argparse %-formats help texts: a literal % in a doc ("0.27 %") broke every --help
-        doc = (p.doc or "").split(". ")[0].replace("%", "%%")
+        doc = _first_sentence(p.doc or "").replace("%", "%%")
         if isinstance(p, Choice):
             kind = int if all(isinstance(o, int) for o in p.objects) else str
             g.add_argument(flag, dest=name, type=kind, choices=p.objects, default=None,
@@ -85,6 +86,12 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence
         elif isinstance(p, Quantity):
             g.add_argument(flag, dest=name, type=_float_or_none, default=None, metavar=unit or "X",
                            help=f"{doc} [{unit}] (default {p.default})" if unit else doc)
+
+
+def _first_sentence(doc: str) -> str:
+    """The first sentence of a parameter's doc: up to a full stop before a capital ("Sec. 2",
+    "Eq. 5" do not end it)."""
+    return re.split(r"\.\s+(?=[A-Z])", doc, maxsplit=1)[0]
 
 
 def _preset_names():

@@ -136,3 +136,14 @@ def test_help_of_every_sub_command_renders():
     r = subprocess.run([sys.executable, "-m", "linkacq", "analytic", "--help"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and "0.27 % = 3σ" in r.stdout, r.stderr[-2000:]
+
+
+def test_flag_help_keeps_the_whole_first_sentence():
+    """A flag's help is its parameter's first sentence: the stops in "Sec. 2" and "Eq. 5" do not
+    end it (they cut --rd's help to "... closest approach (Sec")."""
+    from linkacq import cli
+
+    text = " ".join(cli.build_parser()._subparsers._group_actions[0].choices["mc"].format_help().split())
+    assert "starting at closest approach (Sec. 2). [µrad]" in text
+    assert "in the product of Eq. 5 (even); 0 = automatic (converged)." in text
+    assert cli._first_sentence("One. Two.") == "One"
