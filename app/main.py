@@ -21,6 +21,7 @@ import param
 from panel.io.state import set_curdoc
 
 from linkacq import spectra
+from linkacq.analytic import SCALES_UNITS, UNDEFINED_NOTES
 from linkacq.scenario import PRESETS, Choice, Count, Quantity, Scenario, ScenarioError
 
 from app import curves, lifecycle, plots, scheduler
@@ -552,8 +553,6 @@ class Dashboard(pn.viewable.Viewer):
     def _update_card(self):
         sc = self.scenario
         s = curves.scales(sc)
-        units = getattr(__import__("linkacq.analytic", fromlist=["SCALES_UNITS"]),
-                        "SCALES_UNITS", {})
         rows = [("P_fail (analytic, Eq. 6 at σ up to f_crit)", _sci(s.get("p_fail"))),
                 ("required P_fail", _sci(sc.target_p_fail))]
         op = getattr(self, "_mc_op", None)
@@ -568,7 +567,9 @@ class Dashboard(pn.viewable.Viewer):
         for k, v in s.items():
             if k in skip or isinstance(v, dict):
                 continue
-            rows.append((k, _sci(v, units.get(k, ""))))
+            undefined = isinstance(v, float) and not math.isfinite(v)
+            rows.append((k, UNDEFINED_NOTES[k] if undefined and k in UNDEFINED_NOTES
+                         else _sci(v, SCALES_UNITS.get(k, ""))))
         html = "".join(f"<tr><td>{k}</td><td class='v' data-key='{k}'>{v}</td></tr>"
                        for k, v in rows)
         self.card.object = (

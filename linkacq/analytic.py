@@ -1077,6 +1077,13 @@ def scenario_p_fail(scenario, sigma, n_windows=1):
                   drift_per_rev=scenario.drift_per_rev)
 
 
+#: What a non-finite (nan) tolerance of :func:`scales` / :func:`tolerable_drift` means, for
+#: the CLI and the dashboard to print instead of "nan".
+UNDEFINED_NOTES = {
+    "tolerable_drift_per_rev": "none: P_fail exceeds the target already without drift",
+    "tolerable_radial_velocity": "none: P_fail exceeds the target already without drift",
+}
+
 #: Units of the entries of :func:`scales` ("" = dimensionless).
 SCALES_UNITS = {
     "T_rev": "s",

@@ -153,15 +153,24 @@ def _jsonable(x):
     return x
 
 
-def emit(result: dict, args: argparse.Namespace, text: str | None = None) -> None:
-    """Print `result` as one JSON object (``--json``) or as readable text."""
+def emit(result: dict, args: argparse.Namespace, text: str | None = None,
+         notes: dict | None = None) -> None:
+    """Print `result` as one JSON object (``--json``) or as readable text; ``notes``: what to
+    print instead of a non-finite value of these keys."""
     if getattr(args, "json", False):
         json.dump(_jsonable(result), sys.stdout, allow_nan=False)
         sys.stdout.write("\n")
     else:
         if text is None:
-            text = "\n".join(f"{k:>24s}: {_human(v)}" for k, v in result.items())
+            notes = notes or {}
+            text = "\n".join(
+                f"{k:>24s}: {notes[k] if k in notes and _undefined(v) else _human(v)}"
+                for k, v in result.items())
         print(text)
+
+
+def _undefined(v) -> bool:
+    return isinstance(v, float) and not math.isfinite(v)
 
 
 def _human(v):

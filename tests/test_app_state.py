@@ -202,6 +202,20 @@ def test_dashboard_restores_query_and_serialises_it(dash):
                              ).scenario.track_pitch == 150.0
 
 
+def test_dashboard_card_explains_an_impossible_drift_tolerance(dash):
+    """Where even zero drift misses the target, the card says so (was an unexplained '–')."""
+    from linkacq.analytic import UNDEFINED_NOTES
+
+    assert dash._apply({"track_pitch": 203.0})      # M1: P_fail 0.015 > target 0.0027
+    dash._update_card()
+    cell = dash.card.object.split("data-key='tolerable_drift_per_rev'>")[1].split("<")[0]
+    assert cell == UNDEFINED_NOTES["tolerable_drift_per_rev"]
+    assert dash._apply({"track_pitch": 150.0})
+    dash._update_card()
+    cell = dash.card.object.split("data-key='tolerable_drift_per_rev'>")[1].split("<")[0]
+    assert cell.endswith("µrad/rev") and float(cell.split()[0]) > 0
+
+
 def test_dashboard_rejects_bad_input_with_message(dash):
     before = dash.scenario.to_spec()
     assert not dash._apply({"drift_per_rev": -500.0})

@@ -107,6 +107,18 @@ def test_tolerance_impossible_drift_is_null(run_json):
     assert out["tolerable_drift_per_rev"] is None  # nan → null: not even zero drift suffices
 
 
+@pytest.mark.parametrize("command", [("tolerance", "--preset", "M1", "--sigma", "60"),
+                                     ("scales", "--preset", "M1")])
+def test_impossible_drift_is_explained_in_text(command):
+    """The text output says why no drift is tolerable instead of printing 'nan µrad/rev'."""
+    r = subprocess.run([sys.executable, "-m", "linkacq", *command], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    line = next(ln for ln in r.stdout.splitlines() if "tolerable_drift_per_rev" in ln)
+    assert "none: P_fail exceeds the target already without drift" in line
+    assert "nan" not in r.stdout
+
+
 @pytest.mark.parametrize("args", BAD)
 def test_bad_values_exit_2_with_one_line(runs, args):
     proc = runs[args]

@@ -161,7 +161,9 @@ def _run_scales(args) -> int:
         lines = []
         for k, v in result.items():
             unit = analytic.SCALES_UNITS.get(k, "")
-            if isinstance(v, float):
+            if isinstance(v, float) and not math.isfinite(v) and k in analytic.UNDEFINED_NOTES:
+                text, unit = analytic.UNDEFINED_NOTES[k], ""
+            elif isinstance(v, float):
                 text = f"{v:.6g}"
             elif isinstance(v, list):
                 text = ", ".join(f"{x:.6g}" for x in v)
@@ -202,5 +204,5 @@ def _run_tolerance(args) -> int:
         result["tolerable_radial_velocity"] = float(analytic.velocity_from_drift_per_rev(
             d, sc.drift_reference_radius, sc.scan_speed))
         result["drift_reference_radius"] = sc.drift_reference_radius
-    emit(result, args)
+    emit(result, args, notes=analytic.UNDEFINED_NOTES)
     return 0
