@@ -810,6 +810,52 @@ def tolerable_drift(detection_radius, pitch, sigma, target, n_tracks=None):
     return float(optimize.brentq(g, lo, hi, xtol=1e-10 * (rd + dt), rtol=1e-12))
 
 
+def tolerable_pitch(detection_radius, sigma, target, n_tracks=None, drift_per_rev=0.0):
+    """Largest nominal track pitch D_t [µrad] with ``p_fail(σ, D_t + d) <= target`` (Eq. 5–7).
+
+    The lever left when the jitter cannot be reduced: a denser spiral (at the price of a
+    longer scan, :func:`mean_acquisition_time` ∝ 1/D_t').  P_fail grows with the effective
+    pitch ``D_t' = D_t + d`` (d = ``drift_per_rev``); the crossing is bracketed by doubling D_t
+    and refined by Brent's method (tolerance 1e-10 R_d).  At σ = 0 only the gap between the
+    tracks fails: ``D_t' = 2R_d/(1 − target)``.
+
+    Parameters
+    ----------
+    detection_radius : float
+        R_d [µrad].
+    sigma : float
+        Jitter RMS σ [µrad], >= 0.
+    target : float
+        Required failure probability, ``0 < target < 1``.
+    n_tracks : int or None, optional
+        2N; None/0 = automatic.
+    drift_per_rev : float, optional
+        Drift per revolution d [µrad] (Eq. 7).
+
+    Returns
+    -------
+    float
+        D_t [µrad]; **nan** if no pitch down to 1e-3 R_d (and > −d) meets the target.
+    """
+    rd = _positive("detection_radius", detection_radius, "µrad")
+    s = _positive("sigma", sigma, "µrad", allow_zero=True)
+    target = float(target)
+    if not 0.0 < target < 1.0:
+        raise ValueError(f"target = {target:g} is out of range: must be in (0, 1)")
+    drift = float(drift_per_rev)
+
+    def g(pitch):
+        return p_fail(s, rd, pitch + drift, n_tracks) - target
+
+    lo = max(1e-3 * rd, 1e-3 * rd - drift)
+    if g(lo) > 0.0:
+        return math.nan
+    hi = max(2.0 * lo, 2.0 * rd - drift)
+    while g(hi) <= 0.0:
+        lo, hi = hi, 2.0 * hi
+    return float(optimize.brentq(g, lo, hi, xtol=1e-10 * rd, rtol=1e-12))
+
+
 # ------------------------------------------------------------------------------------------
 # Section 4: correlations between tracks and during the passage
 # ------------------------------------------------------------------------------------------
@@ -1082,6 +1128,7 @@ def scenario_p_fail(scenario, sigma, n_windows=1):
 UNDEFINED_NOTES = {
     "tolerable_drift_per_rev": "none: P_fail exceeds the target already without drift",
     "tolerable_radial_velocity": "none: P_fail exceeds the target already without drift",
+    "tolerable_pitch": "none: no track pitch down to 1e-3 R_d meets the target",
 }
 
 #: Units of the entries of :func:`scales` ("" = dimensionless).
@@ -1112,6 +1159,7 @@ SCALES_UNITS = {
     "tolerable_sigma": "µrad",
     "tolerable_drift_per_rev": "µrad/rev",
     "tolerable_radial_velocity": "µrad/s",
+    "tolerable_pitch": "µrad",
     "mean_acquisition_time": "s",
 }
 
@@ -1139,7 +1187,8 @@ def scales(scenario) -> dict:
       ``p_fail_window_asymptote``: the uncorrelated-window product at the same σ.
     * ``tolerable_sigma`` at ``target_p_fail`` (with the scenario's drift);
       ``tolerable_drift_per_rev`` at σ = ``sigma_f_crit`` and its ``tolerable_radial_velocity``
-      at R0.
+      at R0; ``tolerable_pitch``: the largest D_t meeting the target at σ = ``sigma_f_crit``
+      (with the scenario's drift).
     * ``mean_acquisition_time`` = 2π σ_uc²/(γ D_t') (:func:`mean_acquisition_time`).
     """
     sc = scenario
@@ -1201,8 +1250,10 @@ def scales(scenario) -> dict:
         tol_s = tolerable_sigma(rd, sc.track_pitch, sc.target_p_fail, n_tracks,
                                 drift_per_rev=sc.drift_per_rev)
         tol_d = tolerable_drift(rd, sc.track_pitch, sigma, sc.target_p_fail, n_tracks)
+        tol_p = tolerable_pitch(rd, sigma, sc.target_p_fail, n_tracks,
+                                drift_per_rev=sc.drift_per_rev)
     else:
-        n_used, p, p_w, tol_s, tol_d = 0, 1.0, 1.0, 0.0, math.nan
+        n_used, p, p_w, tol_s, tol_d, tol_p = 0, 1.0, 1.0, 0.0, math.nan, math.nan
     out.update({
         "n_tracks": int(n_used),
         "p_fail": p,
@@ -1214,6 +1265,7 @@ def scales(scenario) -> dict:
         "tolerable_drift_per_rev": tol_d,
         "tolerable_radial_velocity": float(velocity_from_drift_per_rev(
             tol_d, sc.drift_reference_radius, gamma)),
+        "tolerable_pitch": tol_p,
         "mean_acquisition_time": float(mean_acquisition_time(sc.sigma_uc, gamma, d_eff)),
     })
     return out

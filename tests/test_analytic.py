@@ -280,6 +280,29 @@ def test_tolerable_drift():
     assert math.isnan(A.tolerable_drift(RD, 203.0, 60.0, 0.0027))
 
 
+def test_tolerable_pitch_gap_limit_round_trip_and_edges():
+    # σ = 0: only the gap fails, (D_t − 2R_d)/D_t = target
+    assert A.tolerable_pitch(RD, 0.0, 0.0027) == pytest.approx(2 * RD / (1 - 0.0027), rel=1e-9)
+    previous = math.inf
+    for sigma, drift in [(10.0, 0.0), (40.0, 0.0), (40.0, RD / 4), (62.0, -RD / 4)]:
+        d = A.tolerable_pitch(RD, sigma, 0.0027, drift_per_rev=drift)
+        assert A.p_fail(sigma, RD, d, drift_per_rev=drift) == pytest.approx(0.0027, rel=1e-7)
+        # the inverse of tolerable_sigma: at that pitch the tolerable σ is σ
+        assert A.tolerable_sigma(RD, d, 0.0027, drift_per_rev=drift) == pytest.approx(sigma, rel=1e-6)
+        if drift == 0.0:
+            assert d < previous         # more jitter, denser spiral
+            previous = d
+    # a drift outwards is paid for by the nominal pitch, one for one (Eq. 7)
+    assert A.tolerable_pitch(RD, 40.0, 0.0027, drift_per_rev=RD / 4) == pytest.approx(
+        A.tolerable_pitch(RD, 40.0, 0.0027) - RD / 4, rel=1e-9)
+    # two tracks cannot catch a jitter of 100 R_d at any pitch
+    assert math.isnan(A.tolerable_pitch(RD, 100 * RD, 0.0027, n_tracks=2))
+    with pytest.raises(ValueError, match="target"):
+        A.tolerable_pitch(RD, 40.0, 1.5)
+    with pytest.raises(ValueError, match="sigma"):
+        A.tolerable_pitch(RD, -1.0, 0.0027)
+
+
 # --- Section 4 --------------------------------------------------------------------------------
 def test_revolution_time_seed():
     assert A.revolution_time(872.0, 67.5) == pytest.approx(101.7, abs=0.05)

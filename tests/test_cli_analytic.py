@@ -100,6 +100,8 @@ def test_tolerance_seed_example(run_json):
                 "--sigma", "40")
     d = out["tolerable_drift_per_rev"]
     assert d == pytest.approx(A.tolerable_drift(135.0, 108.0, 40.0, 0.0027, n_tracks=8), rel=1e-9)
+    assert out["tolerable_pitch"] == pytest.approx(A.tolerable_pitch(135.0, 40.0, 0.0027, n_tracks=8),
+                                                   rel=1e-9)
 
 
 def test_tolerance_impossible_drift_is_null(run_json):

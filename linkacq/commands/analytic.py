@@ -97,10 +97,12 @@ def register(sub) -> None:
 
     p = sub.add_parser("tolerance", help="tolerable jitter RMS (and drift) for a required P_fail",
                        description="Largest σ with P_fail <= --target (with the scenario's "
-                                   "drift); with --sigma also the largest drift per revolution.")
+                                   "drift); with --sigma also the largest drift per revolution "
+                                   "and the largest track pitch D_t.")
     add_scenario_arguments(p)
     p.add_argument("--sigma", metavar="µrad",
-                   help="jitter RMS σ [µrad], >= 0, at which the tolerable drift is computed")
+                   help="jitter RMS σ [µrad], >= 0, at which the tolerable drift and pitch are "
+                        "computed")
     _add_json(p)
     p.set_defaults(func=_run_tolerance)
 
@@ -204,5 +206,7 @@ def _run_tolerance(args) -> int:
         result["tolerable_radial_velocity"] = float(analytic.velocity_from_drift_per_rev(
             d, sc.drift_reference_radius, sc.scan_speed))
         result["drift_reference_radius"] = sc.drift_reference_radius
+        result["tolerable_pitch"] = _library(analytic.tolerable_pitch, rd, sigma, sc.target_p_fail,
+                                             n_tracks=n_tracks, drift_per_rev=sc.drift_per_rev)
     emit(result, args, notes=analytic.UNDEFINED_NOTES)
     return 0
