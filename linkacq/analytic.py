@@ -815,8 +815,8 @@ def tolerable_pitch(detection_radius, sigma, target, n_tracks=None, drift_per_re
 
     The lever left when the jitter cannot be reduced: a denser spiral (at the price of a
     longer scan, :func:`mean_acquisition_time` ∝ 1/D_t').  P_fail grows with the effective
-    pitch ``D_t' = D_t + d`` (d = ``drift_per_rev``); the crossing is bracketed by doubling D_t
-    and refined by Brent's method (tolerance 1e-10 R_d).  At σ = 0 only the gap between the
+    pitch ``D_t' = D_t + d`` (d = ``drift_per_rev``); the crossing is bracketed by halving or
+    doubling D_t from the σ = 0 answer and refined by Brent's method (tolerance 1e-10 R_d).  At σ = 0 only the gap between the
     tracks fails: ``D_t' = 2R_d/(1 − target)``.
 
     Parameters
@@ -847,12 +847,20 @@ def tolerable_pitch(detection_radius, sigma, target, n_tracks=None, drift_per_re
     def g(pitch):
         return p_fail(s, rd, pitch + drift, n_tracks) - target
 
-    lo = max(1e-3 * rd, 1e-3 * rd - drift)
-    if g(lo) > 0.0:
-        return math.nan
-    hi = max(2.0 * lo, 2.0 * rd - drift)
-    while g(hi) <= 0.0:
-        lo, hi = hi, 2.0 * hi
+    # bracket from the σ = 0 answer, halving down / doubling up (small pitches are costly:
+    # the automatic track count grows like σ/D_t)
+    floor = max(1e-3 * rd, 1e-3 * rd - drift)
+    start = max(2.0 * rd / (1.0 - target) - drift, floor)
+    if g(start) <= 0.0:
+        lo, hi = start, 2.0 * start
+        while g(hi) <= 0.0:
+            lo, hi = hi, 2.0 * hi
+    else:
+        hi, lo = start, 0.5 * start
+        while g(lo) > 0.0:
+            if lo <= floor:
+                return math.nan
+            hi, lo = lo, max(0.5 * lo, floor)
     return float(optimize.brentq(g, lo, hi, xtol=1e-10 * rd, rtol=1e-12))
 
 
