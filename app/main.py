@@ -13,6 +13,7 @@ import json
 import math
 import threading
 import time
+from html import escape
 
 import holoviews as hv
 import numpy as np
@@ -554,7 +555,8 @@ class Dashboard(pn.viewable.Viewer):
         sc = self.scenario
         s = curves.scales(sc)
         rows = [("P_fail (analytic, Eq. 6 at σ up to f_crit)", _sci(s.get("p_fail"))),
-                ("required P_fail", _sci(sc.target_p_fail))]
+                ("required P_fail", _sci(sc.target_p_fail)),
+                ("verdict (analytic)", s.get("verdict", ""))]
         op = getattr(self, "_mc_op", None)
         if op:
             rows.append(("P_fail Monte Carlo so far",
@@ -563,14 +565,14 @@ class Dashboard(pn.viewable.Viewer):
                          + (f", {op['outside']} outside scan" if op.get("outside") else "")))
         else:
             rows.append(("P_fail Monte Carlo so far", self.mc_unavailable or "running…"))
-        skip = {"p_fail", "target_p_fail"}
+        skip = {"p_fail", "target_p_fail", "verdict"}
         for k, v in s.items():
             if k in skip or isinstance(v, dict):
                 continue
             undefined = isinstance(v, float) and not math.isfinite(v)
             rows.append((k, UNDEFINED_NOTES[k] if undefined and k in UNDEFINED_NOTES
                          else _sci(v, SCALES_UNITS.get(k, ""))))
-        html = "".join(f"<tr><td>{k}</td><td class='v' data-key='{k}'>{v}</td></tr>"
+        html = "".join(f"<tr><td>{k}</td><td class='v' data-key='{k}'>{escape(str(v))}</td></tr>"
                        for k, v in rows)
         self.card.object = (
             "<table style='border-collapse:collapse;font-size:0.92em'>" + html + "</table>"

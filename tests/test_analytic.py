@@ -376,6 +376,30 @@ def test_mean_acquisition_time():
     assert np.mean(math.pi * r2 / (67.5 * 203.0)) == pytest.approx(t, rel=0.01)
 
 
+@pytest.mark.parametrize("changes, branch", [
+    ({}, "exceeds the tolerable"),                                   # M1: jitter
+    ({"track_pitch": 150.0}, "meets the target"),
+    ({"track_pitch": 300.0}, "leave a gap already without jitter"),  # D_t > 2R_d
+    ({"track_pitch": 150.0, "drift_per_rev": 60.0}, "the drift widens the pitch"),
+    ({"track_pitch": 150.0, "drift_per_rev": 200.0}, "the drift widens the pitch"),
+])
+def test_scales_verdict_says_why_and_names_the_remedies(changes, branch):
+    s = A.scales(preset("M1").replace(**changes))
+    text = s["verdict"]
+    assert branch in text
+    assert text.startswith("meets") == (s["p_fail"] <= s["target_p_fail"])
+    if text.startswith("meets"):
+        return
+    # every remedy it names is one of the solvers' answers (each meets the target, tested above)
+    if s["tolerable_sigma"] > 0:
+        assert f"σ up to f_crit <= {s['tolerable_sigma']:.3g} µrad" in text
+    if math.isfinite(s["tolerable_pitch"]):
+        assert f"a track pitch <= {s['tolerable_pitch']:.4g} µrad" in text
+    else:
+        assert "track pitch" not in text     # drift 200 µrad/rev: no nominal pitch is enough
+    assert ("a drift <=" in text) == ("drift" in branch)
+
+
 # --- scenario conveniences ---------------------------------------------------------------------
 def test_scales_m1():
     sc = A.scales(preset("M1"))

@@ -144,6 +144,10 @@ def test_page_loads_without_console_errors_and_screenshot(server, page):
     errors = _open(page, server + "/main")
     wait_until(lambda: page.evaluate(MC_COUNT) >= 6)
     assert errors == []
+    # the card's verdict, as text (its "<=" escaped, not taken for markup)
+    expect(page.locator(".key-numbers")).to_contain_text(
+        "misses the target (P_fail 0.0151 > 0.0027)")
+    expect(page.locator(".key-numbers")).to_contain_text("a track pitch <= 157.9 µrad")
     (ROOT / "assets").mkdir(exist_ok=True)
     page.screenshot(path=str(ROOT / "assets" / "dashboard.png"))
 
