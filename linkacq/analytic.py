@@ -816,8 +816,8 @@ def tolerable_pitch(detection_radius, sigma, target, n_tracks=None, drift_per_re
     The lever left when the jitter cannot be reduced: a denser spiral (at the price of a
     longer scan, :func:`mean_acquisition_time` ∝ 1/D_t').  P_fail grows with the effective
     pitch ``D_t' = D_t + d`` (d = ``drift_per_rev``); the crossing is bracketed by halving or
-    doubling D_t from the σ = 0 answer and refined by Brent's method (tolerance 1e-10 R_d).  At σ = 0 only the gap between the
-    tracks fails: ``D_t' = 2R_d/(1 − target)``.
+    doubling D_t from the σ = 0 answer and refined by Brent's method (tolerance 1e-10 R_d).
+    At σ = 0 only the gap between the tracks fails: ``D_t' = 2R_d/(1 − target)``.
 
     Parameters
     ----------
@@ -1305,7 +1305,6 @@ def verdict(scale: dict, drift_per_rev: float = 0.0, p_without_drift: float | No
     drift_helps = drift_per_rev > 0.0 and p_without_drift is not None and p_without_drift <= target
     if drift_helps:
         options.append(f"a drift <= {scale['tolerable_drift_per_rev']:.3g} µrad/rev")
-    if drift_helps:
         why = (f"the drift widens the pitch to D_t' = {scale['effective_pitch']:.4g} µrad "
                f"(without it P_fail = {p_without_drift:.3g})")
     elif tol_s == 0.0:
