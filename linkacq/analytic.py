@@ -1299,7 +1299,9 @@ def verdict(scale: dict, drift_per_rev: float = 0.0, p_without_drift: float | No
     sigma, tol_s = scale["sigma_f_crit"], scale["tolerable_sigma"]
     options = []
     if tol_s > 0.0:
-        options.append(f"σ up to f_crit <= {tol_s:.3g} µrad")
+        # σ up to f_crit is linear in the spectrum's amplitude (LSD or RMS level)
+        scale_by = f" (the jitter amplitude × {tol_s / sigma:.3g})" if sigma > 0.0 else ""
+        options.append(f"σ up to f_crit <= {tol_s:.3g} µrad{scale_by}")
     if math.isfinite(scale["tolerable_pitch"]):
         options.append(f"a track pitch <= {scale['tolerable_pitch']:.4g} µrad")
     drift_helps = drift_per_rev > 0.0 and p_without_drift is not None and p_without_drift <= target

@@ -392,7 +392,13 @@ def test_scales_verdict_says_why_and_names_the_remedies(changes, branch):
         return
     # every remedy it names is one of the solvers' answers (each meets the target, tested above)
     if s["tolerable_sigma"] > 0:
-        assert f"σ up to f_crit <= {s['tolerable_sigma']:.3g} µrad" in text
+        factor = s["tolerable_sigma"] / s["sigma_f_crit"]
+        assert (f"σ up to f_crit <= {s['tolerable_sigma']:.3g} µrad "
+                f"(the jitter amplitude × {factor:.3g})") in text
+        # the factor is what it says: the same spectrum scaled by it has σ(f_crit) = tolerable
+        sc = preset("M1").replace(**changes)
+        scaled = sc.replace(lsd=sc.lsd * factor)
+        assert A.scales(scaled)["sigma_f_crit"] == pytest.approx(s["tolerable_sigma"], rel=1e-9)
     if math.isfinite(s["tolerable_pitch"]):
         assert f"a track pitch <= {s['tolerable_pitch']:.4g} µrad" in text
     else:
