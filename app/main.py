@@ -22,7 +22,7 @@ import param
 from panel.io.state import set_curdoc
 
 from linkacq import spectra
-from linkacq.analytic import SCALES_UNITS, UNDEFINED_NOTES
+from linkacq.analytic import SCALES_UNITS, undefined_note
 from linkacq.scenario import PRESETS, Choice, Count, Quantity, Scenario, ScenarioError
 
 from app import curves, lifecycle, plots, scheduler
@@ -569,9 +569,7 @@ class Dashboard(pn.viewable.Viewer):
         for k, v in s.items():
             if k in skip or isinstance(v, dict):
                 continue
-            undefined = isinstance(v, float) and not math.isfinite(v)
-            rows.append((k, UNDEFINED_NOTES[k] if undefined and k in UNDEFINED_NOTES
-                         else _sci(v, SCALES_UNITS.get(k, ""))))
+            rows.append((k, undefined_note(k, v) or _sci(v, SCALES_UNITS.get(k, ""))))
         html = "".join(f"<tr><td>{k}</td><td class='v' data-key='{k}'>{escape(str(v))}</td></tr>"
                        for k, v in rows)
         self.card.object = (

@@ -85,9 +85,10 @@ def replay(js, calls, reps=2):
             t = time.process_time()
             z = rng.standard_normal((rows, n_src + tails.shape[1]))
             t_norm += time.process_time() - t
+            chunk = max(1, (1 << 17) // length)        # rows per pass, as _coarse_nyquist
             t = time.process_time()
-            for a in range(0, rows, max(1, (1 << 17) // length)):
-                blk = z[a:a + max(1, (1 << 17) // length), :n_src]
+            for a in range(0, rows, chunk):
+                blk = z[a:a + chunk, :n_src]
                 sfft.irfft(sfft.rfft(blk, n=length, axis=-1, workers=1), n=length, axis=-1,
                            workers=1, overwrite_x=True)
             t_fft += time.process_time() - t

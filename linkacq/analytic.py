@@ -1139,6 +1139,14 @@ UNDEFINED_NOTES = {
     "tolerable_pitch": "none: no track pitch down to 1e-3 R_d meets the target",
 }
 
+
+def undefined_note(key: str, value) -> str | None:
+    """What to print instead of a non-finite ``value`` of ``key`` (:data:`UNDEFINED_NOTES`),
+    or None (print the value)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return UNDEFINED_NOTES.get(key)
+    return None
+
 #: Units of the entries of :func:`scales` ("" = dimensionless).
 SCALES_UNITS = {
     "T_rev": "s",

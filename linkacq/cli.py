@@ -16,7 +16,7 @@ import json
 import math
 import re
 import sys
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import param
@@ -154,23 +154,17 @@ def _jsonable(x):
 
 
 def emit(result: dict, args: argparse.Namespace, text: str | None = None,
-         notes: dict | None = None) -> None:
-    """Print `result` as one JSON object (``--json``) or as readable text; ``notes``: what to
-    print instead of a non-finite value of these keys."""
+         note: Callable[[str, Any], str | None] | None = None) -> None:
+    """Print `result` as one JSON object (``--json``) or as readable text; ``note(key, value)``:
+    a text to print instead of the value, or None."""
     if getattr(args, "json", False):
         json.dump(_jsonable(result), sys.stdout, allow_nan=False)
         sys.stdout.write("\n")
     else:
         if text is None:
-            notes = notes or {}
-            text = "\n".join(
-                f"{k:>24s}: {notes[k] if k in notes and _undefined(v) else _human(v)}"
-                for k, v in result.items())
+            text = "\n".join(f"{k:>24s}: {(note and note(k, v)) or _human(v)}"
+                              for k, v in result.items())
         print(text)
-
-
-def _undefined(v) -> bool:
-    return isinstance(v, float) and not math.isfinite(v)
 
 
 def _human(v):

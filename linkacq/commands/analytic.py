@@ -163,8 +163,8 @@ def _run_scales(args) -> int:
         lines = []
         for k, v in result.items():
             unit = analytic.SCALES_UNITS.get(k, "")
-            if isinstance(v, float) and not math.isfinite(v) and k in analytic.UNDEFINED_NOTES:
-                text, unit = analytic.UNDEFINED_NOTES[k], ""
+            if analytic.undefined_note(k, v):
+                text, unit = analytic.undefined_note(k, v), ""
             elif isinstance(v, float):
                 text = f"{v:.6g}"
             elif isinstance(v, list):
@@ -208,5 +208,5 @@ def _run_tolerance(args) -> int:
         result["drift_reference_radius"] = sc.drift_reference_radius
         result["tolerable_pitch"] = _library(analytic.tolerable_pitch, rd, sigma, sc.target_p_fail,
                                              n_tracks=n_tracks, drift_per_rev=sc.drift_per_rev)
-    emit(result, args, notes=analytic.UNDEFINED_NOTES)
+    emit(result, args, note=analytic.undefined_note)
     return 0
