@@ -13,7 +13,6 @@ import json
 import math
 import threading
 import time
-from html import escape
 
 import holoviews as hv
 import numpy as np
@@ -25,7 +24,7 @@ from linkacq import spectra
 from linkacq.analytic import SCALES_UNITS, undefined_note
 from linkacq.scenario import PRESETS, Choice, Count, Quantity, Scenario, ScenarioError
 
-from app import curves, lifecycle, plots, scheduler
+from app import curves, lifecycle, plots, safe, scheduler
 from app.resources import use_local_resources
 from app.scheduler import LIVE_DASHBOARDS
 from app import state as appstate
@@ -66,6 +65,20 @@ LOG_RANGES = {"target_p_fail": (1e-9, 0.5)}
 TRIALS_DEFAULT = 4000
 #: Shortest interval between two Monte Carlo pushes to the browser [s].
 MC_PUSH_INTERVAL = 0.4
+
+
+class MessageBox(pn.pane.HTML):
+    """An alert box with Panel's alert look, showing HTML from :func:`app.safe.message_html`.
+
+    Not ``pn.pane.Alert``: that is Markdown, which renders raw HTML found in its text.
+    """
+
+    _stylesheets = [*pn.pane.HTML._stylesheets, *pn.pane.Alert._stylesheets]
+
+
+def _message_pane(kind: str, css_class: str, html: str = "", visible: bool = False) -> MessageBox:
+    return MessageBox(html, css_classes=[css_class, "alert", f"alert-{kind}"], visible=visible,
+                      sizing_mode="stretch_width")
 
 
 def _label(p) -> str:
@@ -207,12 +220,11 @@ class Dashboard(pn.viewable.Viewer):
         self._after_pending = False  # the deferred half of _refresh is scheduled
         self._then_restart = self._then_url = False
 
-        self.notice = pn.pane.Alert("\n\n".join(["**The link had problems; those fields use "
-                                                 "their defaults:**"] + [f"- {e}" for e in st.errors]),
-                                    alert_type="warning", visible=bool(st.errors),
-                                    css_classes=["query-notice"])
-        self.input_error = pn.pane.Alert("", alert_type="danger", visible=False,
-                                         css_classes=["input-error"])
+        # user-derived text (the link's keys and values, quoted in the errors): escaped HTML only
+        self.notice = _message_pane("warning", "query-notice", safe.message_html(
+            "The link had problems; those fields use their defaults:", st.errors))
+        self.notice.visible = bool(st.errors)
+        self.input_error = _message_pane("danger", "input-error")
         self.controls = {n: Control(n, getattr(self.scenario, n))
                          for g in GROUPS.values() for n in g}
         for c in self.controls.values():
@@ -354,7 +366,7 @@ class Dashboard(pn.viewable.Viewer):
         try:
             new = self.scenario.replace(**changes)
         except (ScenarioError, ValueError, TypeError) as exc:
-            self.input_error.object = f"**Not applied:** {exc}"
+            self.input_error.object = safe.message_html("Not applied:", [exc])
             self.input_error.visible = True
             self._sync_controls()  # the widgets show the scenario that is still in force
             return False
@@ -390,7 +402,7 @@ class Dashboard(pn.viewable.Viewer):
             f, psd = spectra.parse_psd_csv(text, source=self.upload.filename or "upload")
             table = [[float(a), float(b)] for a, b in zip(f, psd)]
         except (ValueError, UnicodeDecodeError) as exc:
-            self.input_error.object = f"**Uploaded PSD not used:** {exc}"
+            self.input_error.object = safe.message_html("Uploaded PSD not used:", [exc])
             self.input_error.visible = True
             return
         self._apply({"psd_shape": "table", "psd_table": table})
@@ -446,7 +458,7 @@ class Dashboard(pn.viewable.Viewer):
         self._stale = set(curves.VIEWS)
         vd = self._compute(v)
         self.pipes[v].send(vd)
-        self.view_note.object = vd.note
+        self.view_note.object = safe.text(vd.note)
         self.csv_download.filename = f"linkacq-{v}.csv"
         self._then_restart = self._then_restart or restart
         self._then_url = self._then_url or url
@@ -570,8 +582,8 @@ class Dashboard(pn.viewable.Viewer):
             if k in skip or isinstance(v, dict):
                 continue
             rows.append((k, undefined_note(k, v) or _sci(v, SCALES_UNITS.get(k, ""))))
-        html = "".join(f"<tr><td>{k}</td><td class='v' data-key='{k}'>{escape(str(v))}</td></tr>"
-                       for k, v in rows)
+        html = "".join(f"<tr><td>{safe.text(k)}</td><td class='v' data-key='{safe.text(k)}'>"
+                       f"{safe.text(v)}</td></tr>" for k, v in rows)
         self.card.object = (
             "<table style='border-collapse:collapse;font-size:0.92em'>" + html + "</table>"
             "<style>td{padding:2px 12px;border-bottom:1px solid #eee}</style>")
@@ -605,8 +617,8 @@ def create_app() -> pn.viewable.Viewable:
         import logging
 
         logging.getLogger("linkacq.app").exception("dashboard failed to start")
-        return pn.pane.Alert(f"The dashboard could not start: {type(exc).__name__}: {exc}",
-                             alert_type="danger")
+        return _message_pane("danger", "start-error", safe.message_html(
+            "The dashboard could not start:", [f"{type(exc).__name__}: {exc}"]), visible=True)
 
 
 if __name__.startswith("bokeh_app") or __name__ == "__main__":
