@@ -570,11 +570,12 @@ class Dashboard(pn.viewable.Viewer):
                 ("required P_fail", _sci(sc.target_p_fail)),
                 ("verdict (analytic)", s.get("verdict", ""))]
         op = getattr(self, "_mc_op", None)
-        if op:
+        if op:  # as linkacq.montecarlo.MCResult: failures / trials inside the scan
             rows.append(("P_fail Monte Carlo so far",
                          f"{_sci(op['p_fail'])} [95 %: {_sci(op['ci_low'])} – {_sci(op['ci_high'])}]"
-                         f", {op['failures']}/{op['trials']} trials"
-                         + (f", {op['outside']} outside scan" if op.get("outside") else "")))
+                         f", {op['failures']}/{op['inside']} trials inside the scan"
+                         + (f"; {op['outside']} of {op['trials']} targets outside the scan "
+                            f"({100 * op['p_outside']:.3g} %)" if op["outside"] else "")))
         else:
             rows.append(("P_fail Monte Carlo so far", self.mc_unavailable or "running…"))
         skip = {"p_fail", "target_p_fail", "verdict"}

@@ -50,10 +50,24 @@ STALE_GRACE = 0.25
 
 _CANCEL = None  # shared-memory epochs, one per session slot (set in workers by the initializer)
 
+#: Modules every pool worker imports when it starts (``warm_up`` at server start), with the run
+#: function's module: the first Monte Carlo points then cost no imports (~0.5–0.8 s). Done in
+#: the worker's initializer because the fork server's preload list applies only to a fork server
+#: that this process has not started yet: once another pool (e.g. a
+#: ``linkacq.montecarlo.ProcessExecutor``) started it, ``set_forkserver_preload`` is ignored.
+WORKER_PRELOAD = ("numpy", "scipy.special", "linkacq.scenario", "linkacq.spectra",
+                  "linkacq.analytic", "linkacq.noise", "linkacq.montecarlo")
 
-def _init_worker(arr, nice: int = 0, owner_pid: int | None = None) -> None:
+
+def _init_worker(arr, nice: int = 0, owner_pid: int | None = None,
+                 preload: tuple[str, ...] = ()) -> None:
     global _CANCEL
     _CANCEL = arr
+    for name in preload:
+        try:
+            importlib.import_module(name)
+        except Exception:  # an unavailable run module is reported by the job itself
+            pass
     if owner_pid is not None:  # a killed server leaves no workers behind
         from linkacq.montecarlo import watch_parent
 
@@ -178,8 +192,9 @@ class Scheduler:
                 self._cancel_arr = None
             else:
                 ctx = mp.get_context("forkserver")
-                ctx.set_forkserver_preload(["numpy", "scipy.special", "linkacq.scenario",
-                                            "app.scheduler"])
+                # shared by the fork server's children if it is not running yet; the workers'
+                # initializer imports them anyway (see WORKER_PRELOAD)
+                ctx.set_forkserver_preload([*WORKER_PRELOAD, "app.scheduler"])
                 self._cancel_arr = ctx.RawArray("q", N_SLOTS)
                 self._executor = self._new_pool()
             self._thread = threading.Thread(target=self._loop, name="linkacq-mc-dispatch",
@@ -190,8 +205,9 @@ class Scheduler:
     def _new_pool(self) -> ProcessPoolExecutor:
         ctx = mp.get_context("forkserver")
         self._pool_owned = True  # our own processes: a stale job may be killed with its worker
+        preload = (*WORKER_PRELOAD, self.run_path.partition(":")[0])
         return ProcessPoolExecutor(self.max_workers, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(self._cancel_arr, 10, os.getpid()))
+                                   initargs=(self._cancel_arr, 10, os.getpid(), preload))
 
     def _kill_stale(self) -> None:
         """Restart the pool if a cancelled job is still running past its grace time.
@@ -463,7 +479,13 @@ class MCSession:
                 pass
 
     def results(self) -> list[dict]:
-        """Current points: x, p_fail, Wilson 95 % interval, trials, failures, outside, batches."""
+        """Current points, estimated exactly as :class:`linkacq.montecarlo.MCResult`.
+
+        Per point: ``x``, ``label``, ``batches``; ``trials`` (all trials run), ``outside``
+        (targets outside the scan, R > R_max), ``inside`` = trials − outside, ``p_outside`` =
+        outside / trials; ``failures``; ``p_fail`` = failures / inside and its Wilson 95 %
+        interval on ``inside`` (``ci_low``, ``ci_high``; NaN while no target was inside).
+        """
         out = []
         with self._lock:
             for key, x, label in self.points:
@@ -473,9 +495,12 @@ class MCSession:
                 f, n, o, k = pc.contiguous()
                 if n == 0:
                     continue
-                lo, hi = wilson(f, n)
-                out.append({"x": x, "p_fail": f / n, "ci_low": lo, "ci_high": hi, "trials": n,
-                            "failures": f, "outside": o, "batches": k, "label": label})
+                inside = n - o
+                lo, hi = wilson_interval(f, inside)
+                out.append({"x": x, "p_fail": f / inside if inside > 0 else math.nan,
+                            "ci_low": lo, "ci_high": hi, "trials": n, "inside": inside,
+                            "failures": f, "outside": o, "p_outside": o / n, "batches": k,
+                            "label": label})
         return out
 
     def progress(self) -> tuple[int, int]:

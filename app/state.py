@@ -208,7 +208,7 @@ def scenario_json(scenario: Scenario) -> str:
 # CSV export of the visible view
 # --------------------------------------------------------------------------------------------
 CSV_COLUMNS = ["view", "series", "kind", "x_name", "x", "y_name", "y", "ci95_low", "ci95_high",
-               "trials", "failures"]
+               "trials", "failures", "outside_scan"]
 
 
 def _num(v):
@@ -220,8 +220,9 @@ def export_csv(vd: ViewData, mc_points: list[dict] | None = None) -> str:
     """Every curve, mark and Monte Carlo point of one view as CSV (one row per point).
 
     Columns: ``view, series, kind (curve|mark|point|mc), x_name, x, y_name, y, ci95_low,
-    ci95_high, trials, failures``; units are in ``x_name`` / ``y_name``; empty cells where a
-    column does not apply (a non-finite analytic value is written empty too).
+    ci95_high, trials, failures, outside_scan``; units are in ``x_name`` / ``y_name``; empty
+    cells where a column does not apply (a non-finite analytic value is written empty too).
+    As in ``linkacq sweep``'s CSV, a Monte Carlo ``y`` is failures / (trials − outside_scan).
     """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -229,19 +230,20 @@ def export_csv(vd: ViewData, mc_points: list[dict] | None = None) -> str:
     xn, yn = vd.x_label, vd.y_label
     for name, (x, y) in vd.curves.items():
         for xi, yi in zip(x, y):
-            w.writerow([vd.view, name, "curve", xn, _num(xi), yn, _num(yi), "", "", "", ""])
+            w.writerow([vd.view, name, "curve", xn, _num(xi), yn, _num(yi), "", "", "", "", ""])
     if "acf" in vd.extra:
         tau, rho = vd.extra["acf"]
         for xi, yi in zip(tau, rho):
             w.writerow([vd.view, "autocorrelation", "curve", "lag τ [s]", _num(xi), "ρ(τ)",
-                        _num(yi), "", "", "", ""])
+                        _num(yi), "", "", "", "", ""])
     for name, xv in vd.vlines.items():
-        w.writerow([vd.view, name, "mark", xn, _num(xv), "", "", "", "", "", ""])
+        w.writerow([vd.view, name, "mark", xn, _num(xv), "", "", "", "", "", "", ""])
     for name, yv in vd.hlines.items():
-        w.writerow([vd.view, name, "mark", "", "", yn, _num(yv), "", "", "", ""])
+        w.writerow([vd.view, name, "mark", "", "", yn, _num(yv), "", "", "", "", ""])
     for name, (xv, yv) in vd.points.items():
-        w.writerow([vd.view, name, "point", xn, _num(xv), yn, _num(yv), "", "", "", ""])
+        w.writerow([vd.view, name, "point", xn, _num(xv), yn, _num(yv), "", "", "", "", ""])
     for p in mc_points or []:
         w.writerow([vd.view, "Monte Carlo", "mc", xn, _num(p["x"]), yn, _num(p["p_fail"]),
-                    _num(p["ci_low"]), _num(p["ci_high"]), int(p["trials"]), int(p["failures"])])
+                    _num(p["ci_low"]), _num(p["ci_high"]), int(p["trials"]), int(p["failures"]),
+                    int(p.get("outside", 0))])
     return buf.getvalue()

@@ -52,3 +52,92 @@ def test_destroyed_dashboard_is_garbage_collected(sched):
     assert ref() is None
     assert ref not in scheduler.LIVE_DASHBOARDS
     assert sched.stats()["sessions"] == 0
+
+
+# --- the Monte Carlo estimate: failures / trials inside the scan, as the library -----------
+OUTSIDE = {"scan_radius": 1500.0, "track_pitch": 400.0, "lsd": 0.0}  # ~23 % outside, no jitter
+
+
+def _wait(cond, timeout=60.0):
+    import time
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.02)
+    raise AssertionError(f"condition not met in {timeout} s")
+
+
+@pytest.fixture
+def real_sched():
+    s = scheduler.Scheduler(max_workers=1, executor_factory=lambda: ThreadPoolExecutor(1),
+                            run="linkacq.montecarlo:run")
+    yield s
+    s.shutdown()
+
+
+def test_real_engine_point_is_the_library_estimate(real_sched):
+    import json
+    import math
+
+    from linkacq import montecarlo
+    from linkacq.scenario import Scenario
+
+    sc = Scenario(**OUTSIDE)
+    s = real_sched.open_session()
+    s.start([(math.nan, sc.to_spec())], 3000, seed=4, max_batches=1, first_batch=3000)
+    _wait(lambda: not s.busy)
+    (pt,) = s.results()
+    lib = montecarlo.run(sc, 3000, scheduler.batch_seed(4, json.dumps(sc.to_spec(), sort_keys=True),
+                                                       0), executor="serial")
+    assert lib.outside_scan > 0 and lib.p_fail != lib.failures / lib.trials
+    assert (pt["p_fail"], (pt["ci_low"], pt["ci_high"])) == (lib.p_fail, lib.ci95)
+    assert (pt["trials"], pt["inside"], pt["outside"]) == (lib.trials, lib.inside, lib.outside_scan)
+    assert pt["p_outside"] == lib.p_outside
+    s.close()
+
+
+def test_dashboard_card_shows_failures_over_trials_inside_the_scan(real_sched):
+    from app.main import Dashboard
+
+    # lsd 1 µrad/√Hz, not 0: a spectrum of zero variance makes the γ view raise (ρ undefined)
+    d = Dashboard(query={**{k: str(v) for k, v in OUTSIDE.items()}, "lsd": "1"}, sched=real_sched)
+    d.trials.value = 1000
+    op = _wait(lambda: getattr(d, "_mc_op", None))
+    d.mc.close()
+    assert op["outside"] > 0 and op["inside"] == op["trials"] - op["outside"]
+    assert op["p_fail"] == op["failures"] / op["inside"]
+    card = d.card.object
+    assert f"{op['failures']}/{op['inside']} trials inside the scan" in card
+    assert f"{op['outside']} of {op['trials']} targets outside the scan" in card
+    assert f"({100 * op['outside'] / op['trials']:.3g} %)" in card
+
+
+def test_fake_engine_reports_targets_outside_the_scan(monkeypatch):
+    import math
+
+    from app import fakemc
+    from linkacq.scenario import Scenario
+
+    sc = Scenario(**OUTSIDE)
+    r = fakemc.run(sc, 20_000, 3, block_s=0)
+    p_out = math.exp(-0.5 * (1500.0 / sc.sigma_uc) ** 2)  # Rayleigh tail beyond R_max
+    assert abs(r.outside_scan / r.trials - p_out) < 5 * math.sqrt(p_out * (1 - p_out) / r.trials)
+    assert r.p_fail == r.failures / (r.trials - r.outside_scan)
+    assert fakemc.run(Scenario(), 5000, 3, block_s=0).outside_scan <= 1  # R_max ≈ 5.3 σ_uc
+
+
+def test_scheduler_with_the_fake_engine_divides_by_trials_inside(sched):
+    import math
+
+    from linkacq.scenario import Scenario
+
+    s = sched.open_session()
+    s.start([(math.nan, Scenario(**OUTSIDE).to_spec())], 2000, seed=2, max_batches=2)
+    _wait(lambda: not s.busy)
+    (pt,) = s.results()
+    assert pt["outside"] > 0 and pt["trials"] == 1000 + 2000
+    assert pt["p_fail"] == pt["failures"] / (pt["trials"] - pt["outside"])
+    s.close()
