@@ -6,7 +6,7 @@
 # Behind a reverse proxy or on another host name, set the origin the browser sees:
 #   -e LINKACQ_ALLOW_WEBSOCKET_ORIGIN=dash.example.org     (comma-separated list allowed)
 # Optional basic auth (see docs/deploy.md):
-#   -e LINKACQ_BASIC_AUTH=/run/secrets/credentials.json -e LINKACQ_COOKIE_SECRET=...
+#   -e LINKACQ_BASIC_AUTH=/run/secrets/credentials.json -e LINKACQ_COOKIE_SECRET_FILE=/run/secrets/cookie
 #
 # Behind a TLS-re-signing proxy, pass its CA bundle as a build secret (nothing is stored in the
 # image):  --secret id=ca,src=/etc/ssl/certs/ca-certificates.crt
@@ -55,7 +55,8 @@ RUN --mount=type=secret,id=ca,required=false \
 
 ENV LINKACQ_ALLOW_WEBSOCKET_ORIGIN=localhost:5006 \
     LINKACQ_BASIC_AUTH= \
-    LINKACQ_COOKIE_SECRET=
+    LINKACQ_COOKIE_SECRET= \
+    LINKACQ_COOKIE_SECRET_FILE=
 
 USER linkacq
 WORKDIR /home/linkacq
@@ -64,17 +65,14 @@ EXPOSE 5006
 HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
     CMD ["python3", "-c", "import sys, urllib.request; sys.exit(urllib.request.urlopen('http://127.0.0.1:5006/liveness', timeout=4).status != 200)"]
 
-# `linkacq serve` takes SIGINT as KeyboardInterrupt and terminates its `panel serve` child, which
-# shuts down cleanly (exit 0, well under a second); tini as PID 1 forwards it and reaps zombies.
+# `linkacq serve` passes a stop signal (SIGINT here; SIGTERM and SIGHUP too) to its server, which
+# runs in its own process group with the Monte Carlo workers, and kills that group if the server
+# has not exited 3 s later: the container stops within seconds, busy or idle, leaving nothing.
+# tini as PID 1 forwards the signal and reaps zombies.
 STOPSIGNAL SIGINT
 
-# Extra arguments after the image name are appended to `linkacq serve`.
-ENTRYPOINT ["/usr/bin/tini", "--", "/bin/sh", "-c", "\
-set -- --address 0.0.0.0 --port 5006 \"$@\"; \
-for origin in $(echo \"$LINKACQ_ALLOW_WEBSOCKET_ORIGIN\" | tr ',' ' '); do \
-  set -- \"$@\" --allow-websocket-origin \"$origin\"; \
-done; \
-if [ -n \"$LINKACQ_BASIC_AUTH\" ]; then set -- \"$@\" --basic-auth \"$LINKACQ_BASIC_AUTH\"; fi; \
-if [ -n \"$LINKACQ_COOKIE_SECRET\" ]; then set -- \"$@\" --cookie-secret \"$LINKACQ_COOKIE_SECRET\"; fi; \
-exec linkacq serve \"$@\"", "linkacq-entry"]
+# linkacq serve reads LINKACQ_ALLOW_WEBSOCKET_ORIGIN, LINKACQ_BASIC_AUTH and LINKACQ_COOKIE_SECRET
+# (or LINKACQ_COOKIE_SECRET_FILE) itself: the secrets are never on a command line (`ps`) or in
+# the log. Extra arguments after the image name are appended to `linkacq serve`.
+ENTRYPOINT ["/usr/bin/tini", "--", "linkacq", "serve", "--address", "0.0.0.0", "--port", "5006"]
 CMD []

@@ -3,6 +3,7 @@
 import csv
 import io
 import json
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -249,24 +250,63 @@ def _serve_args(**kw):
     from argparse import Namespace
 
     base = dict(port=5006, address="0.0.0.0", allow_websocket_origin=["dash.example.org"],
-                dask=None, basic_auth=None, cookie_secret=None, unused_session_lifetime=None,
-                check_unused_sessions=None)
+                dask=None, basic_auth=None, cookie_secret=None, cookie_secret_file=None,
+                unused_session_lifetime=None, check_unused_sessions=None)
     return Namespace(**{**base, **kw})
 
 
-def test_serve_passes_auth_and_session_options_through():
+def test_serve_passes_auth_and_session_options_through(monkeypatch):
     from linkacq.commands import serve
 
-    cmd = serve.build_command(_serve_args())
+    for var in ("LINKACQ_BASIC_AUTH", "LINKACQ_COOKIE_SECRET", "LINKACQ_COOKIE_SECRET_FILE"):
+        monkeypatch.delenv(var, raising=False)
+    args = _serve_args()
+    cmd, env = serve.build_command(args), serve.environment(args)
     assert "--basic-auth" not in cmd and "--cookie-secret" not in cmd
-    cmd = serve.build_command(_serve_args(basic_auth="/run/secrets/users.json",
-                                          cookie_secret="s3cret", unused_session_lifetime=1000,
-                                          check_unused_sessions=500))
+    assert "LINKACQ_SERVE_BASIC_AUTH" not in env and "LINKACQ_SERVE_COOKIE_SECRET" not in env
+    args = _serve_args(basic_auth="Pass-Word", cookie_secret="s3cret",
+                       unused_session_lifetime=1000, check_unused_sessions=500)
+    cmd, env = serve.build_command(args), serve.environment(args)
     pairs = dict(zip(cmd, cmd[1:]))
-    assert pairs["--basic-auth"] == "/run/secrets/users.json"
-    assert pairs["--cookie-secret"] == "s3cret"
     assert pairs["--unused-session-lifetime"] == "1000"
     assert pairs["--check-unused-sessions"] == "500"
+    # the secrets go by the server's environment (app.launch hands them to Panel), never argv
+    assert not any("Pass-Word" in c or "s3cret" in c for c in cmd)
+    assert env["LINKACQ_SERVE_BASIC_AUTH"] == "Pass-Word"
+    assert env["LINKACQ_SERVE_COOKIE_SECRET"] == "s3cret"
+
+
+def test_serve_reads_secrets_from_environment_and_files(monkeypatch, tmp_path):
+    from linkacq.cli import CLIError
+    from linkacq.commands import serve
+
+    monkeypatch.setenv("LINKACQ_BASIC_AUTH", "/run/secrets/users.json")
+    monkeypatch.setenv("LINKACQ_COOKIE_SECRET", "from-env")
+    assert serve.secrets(_serve_args()) == {"basic_auth": "/run/secrets/users.json",
+                                            "cookie_secret": "from-env"}
+    f = tmp_path / "cookie"
+    f.write_text("from-file\n")
+    assert serve.secrets(_serve_args(cookie_secret_file=str(f)))["cookie_secret"] == "from-file"
+    assert serve.secrets(_serve_args(basic_auth="flag"))["basic_auth"] == "flag"  # flag wins
+    monkeypatch.delenv("LINKACQ_COOKIE_SECRET")
+    monkeypatch.setenv("LINKACQ_COOKIE_SECRET_FILE", str(f))
+    assert serve.secrets(_serve_args())["cookie_secret"] == "from-file"
+    monkeypatch.setenv("LINKACQ_BASIC_AUTH", "")  # the image's default: off
+    assert serve.secrets(_serve_args())["basic_auth"] is None
+    with pytest.raises(CLIError, match="--cookie-secret-file .*missing: not found"):
+        serve.secrets(_serve_args(cookie_secret_file=str(tmp_path / "missing")))
+    with pytest.raises(CLIError, match="give one"):
+        serve.secrets(_serve_args(cookie_secret="a", cookie_secret_file=str(f)))
+    # the launcher takes them out of its environment: pool workers never inherit them
+    from app import launch
+
+    monkeypatch.setenv("LINKACQ_SERVE_BASIC_AUTH", "pw")
+    monkeypatch.setenv("LINKACQ_SERVE_COOKIE_SECRET", "cs")
+    argv = launch.panel_argv(["app/main.py", "--port", "1"])
+    assert argv == ["panel", "serve", "app/main.py", "--port", "1", "--basic-auth", "pw",
+                    "--cookie-secret", "cs"]
+    assert "LINKACQ_SERVE_BASIC_AUTH" not in os.environ
+    assert "LINKACQ_SERVE_COOKIE_SECRET" not in os.environ
 
 
 def test_serve_cli_accepts_the_flags_the_image_passes():
