@@ -1,6 +1,6 @@
-"""The served dashboard in headless Chromium (pytest-playwright; see /work/shared/TESTING.md).
+"""The served dashboard in headless Chromium (pytest-playwright; see docs/testing.md).
 
-The app runs as ``python -m panel serve`` with the command line ``linkacq serve`` builds, in a
+The app runs as ``panel serve`` with the command line ``linkacq serve`` builds, in a
 subprocess killed by PID at teardown. Monte Carlo uses the fake run (``LINKACQ_MC=fake``:
 deterministic, cancellable, fast) unless ``LINKACQ_TEST_MC`` names another run function, so
 these tests exercise the dashboard's scheduling and display, not the MC physics — except
