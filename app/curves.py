@@ -6,7 +6,7 @@ horizontal marks, single points, axis names.  The same objects feed the HoloView
 (:func:`mc_points`).  All physics comes from :mod:`linkacq.analytic` and :mod:`linkacq.spectra`;
 this module only chooses grids and labels.
 
-Units as in CONVENTIONS.md: µrad, s, Hz, µrad/s, PSD µrad²/Hz (one-sided).
+Units as in docs/conventions.md: µrad, s, Hz, µrad/s, PSD µrad²/Hz (one-sided).
 """
 
 from __future__ import annotations
@@ -368,7 +368,7 @@ def spectrum_data(sc: Scenario) -> ViewData:
     acf = np.zeros_like(tau) if sp is None else np.asarray(sp.autocorrelation(tau), float)
     vd.extra["acf"] = (tau, acf)
     vd.extra["acf_marks"] = {"T_pass": t_pass, "T_rev": t_rev, "T_int": sc.integration_time}
-    vd.note = "PSD one-sided per axis (CONVENTIONS.md); ρ(τ) by Wiener–Khinchin."
+    vd.note = "PSD one-sided per axis (docs/conventions.md); ρ(τ) by Wiener–Khinchin."
     return vd
 
 

@@ -1,6 +1,6 @@
 """The analytic model of the seed paper, Sections 2–4, as pure functions.
 
-Everything here works on plain floats and numpy arrays in the units of ``CONVENTIONS.md``:
+Everything here works on plain floats and numpy arrays in the units of ``docs/conventions.md``:
 angles in µrad, time in s, frequency in Hz, scan speed γ in µrad/s, probabilities as fractions.
 Nothing here imports :mod:`param` or the scenario class at import time; the convenience
 functions that take a scenario (:func:`scales`, :func:`scenario_p_fail`) only read attributes.
@@ -18,7 +18,7 @@ Equation numbers
 the first window, Eq. 2 energy of window n, Eq. 3 the events A/B, Eq. 4 the per-track miss
 probabilities, Eq. 5 their product over 2N tracks, Eq. 6 the offset average, Eq. 7 the
 effective pitch, Eq. 8 T_rev, Eq. 9 Wiener–Khinchin, Eq. 10 the Lorentzian ACF, Eq. 11 γ_min,
-Eq. 12 f_crit, Eq. 13/14 window products, Eq. 15 the band-limited σ.  ``CONVENTIONS.md`` calls
+Eq. 12 f_crit, Eq. 13/14 window products, Eq. 15 the band-limited σ.  ``docs/conventions.md`` calls
 the product over tracks "Eq. 6" in its errata list; by this count it is Eq. 5 (see
 ``docs/errata.md``).
 """
@@ -267,7 +267,7 @@ def window_radii(detection_radius, waist, scan_speed, integration_time, n_window
 def paired_window_radii(radii_one_side, n_windows):
     """Window radii in pairs around closest approach: R(1), R(1), R(2), R(2), ….
 
-    The LIM convention (CONVENTIONS.md): windows are aligned to the closest-approach instant,
+    The LIM convention (docs/conventions.md): windows are aligned to the closest-approach instant,
     the two touching it have radius R_d(1), the next pair R_d(2), and so on.  For an odd
     ``n_windows = 2J + 1`` the extra window is one more R_d(J+1) on one side (the windows
     are then J on one side of closest approach and J+1 on the other).
@@ -989,7 +989,7 @@ def band_limited_sigma(spectrum, f_max):
 def n_windows_in_passage(detection_radius, scan_speed, integration_time):
     """Number of windows during a passage, ``2 J`` with ``J = max(1, round(T_pass/(2 T_int)))``.
 
-    The same J as the LIM of CONVENTIONS.md (J windows on each side of closest approach);
+    The same J as the LIM of docs/conventions.md (J windows on each side of closest approach);
     ``round`` is Python's (half to even), exactly as :mod:`linkacq.montecarlo` computes it,
     so both always agree.  M1 (T_pass = 4 s): 4 windows at T_int = 1 s, 2 at 2 s.
     """

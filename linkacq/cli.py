@@ -61,7 +61,7 @@ def _float_or_none(text: str):
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence[str] = ()) -> None:
     """Add ``--preset``, ``--scenario``, ``--psd-file`` and one flag per scenario parameter."""
-    g = parser.add_argument_group("scenario (units as in CONVENTIONS.md)")
+    g = parser.add_argument_group("scenario (units as in docs/conventions.md)")
     g.add_argument("--preset", help="start from a preset: " + ", ".join(_preset_names()))
     g.add_argument("--scenario", metavar="FILE",
                    help="JSON file of scenario parameters (diff from defaults, as exported by "

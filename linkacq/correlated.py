@@ -34,7 +34,7 @@ MAX_WINDOWS = 8
 def lim_window_covariance(spectrum, integration_time, n_per_side):
     """Covariance [µrad²] of the 2J window means of one passage (windows j = −J … J−1).
 
-    Window j spans [t_ca + j T_int, t_ca + (j+1) T_int] (CONVENTIONS.md, LIM).
+    Window j spans [t_ca + j T_int, t_ca + (j+1) T_int] (docs/conventions.md, LIM).
     """
     j = np.arange(-n_per_side, n_per_side)
     lags = (j[:, None] - j[None, :]) * float(integration_time)

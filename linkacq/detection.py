@@ -3,7 +3,7 @@
 Energy normalisation (shared with :mod:`linkacq.analytic`): ``E = ∫ exp(−2 d(t)²/w²) dt``
 [s], i.e. I₀·A·T = 1, with ``d`` the distance beam centre – target [µrad] and ``w`` the waist.
 
-Thresholds (CONVENTIONS.md "Detection"):
+Thresholds (docs/conventions.md "Detection"):
 
 * ``fixed_rd`` — ``E_crit`` is the energy collected at lateral distance R_d from a straight
   track over one window starting at closest approach (Eq. 1); the later-window radii R_d(n)

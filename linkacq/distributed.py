@@ -19,7 +19,7 @@ Dask is an optional extra (``pip install "linkacq[dask]"``) and is imported only
 specs.  Work is shipped as the Monte Carlo's own blocks of ``BLOCK_TRIALS`` trials (optionally
 several consecutive blocks per Dask task); each block is seeded from (seed, block index) and the
 counts are reduced in block order by :func:`~linkacq.montecarlo.run`, so (scenario, trials, seed)
-gives identical counts on every executor, local or distributed (CONVENTIONS.md,
+gives identical counts on every executor, local or distributed (docs/conventions.md,
 "Reproducibility").  Workers of a remote cluster must run the same linkacq and numpy versions as
 the client (the random streams depend on both); :class:`DaskExecutor` checks that on connect.
 """

@@ -10,7 +10,7 @@
    verdict changes (``tests/test_figures.py`` does exactly that);
 3. evaluates every number the paper quotes (:func:`quoted_numbers`), from the tables where the
    number is read off a figure and from :mod:`linkacq.analytic` otherwise, against the printed
-   value with a stated tolerance, naming the erratum of ``CONVENTIONS.md`` that explains a
+   value with a stated tolerance, naming the erratum of ``docs/conventions.md`` that explains a
    difference;
 4. writes ``report.md`` (:func:`write_report`).
 
@@ -73,7 +73,7 @@ QUICK_TRIALS_FIG10 = 500
 
 #: Legend name of the exact LIM with correlated windows (:mod:`linkacq.correlated`).
 EXACT_LIM = "exact LIM (correlated windows)"
-#: Paper-vs-linkacq explanation of LIM below Eq. 6 (CONVENTIONS.md has no erratum for it: it is
+#: Paper-vs-linkacq explanation of LIM below Eq. 6 (docs/conventions.md has no erratum for it: it is
 #: physics the seed's Eq. 6 leaves out, not a misprint).
 DECORRELATION = "window decorrelation within the passage, Sec. 4.2"
 
@@ -1638,7 +1638,7 @@ def write_report(out_dir, tables: dict[int, Table], claims: dict[int, list[Claim
               "explained), "
               f"{tot['inconclusive']} inconclusive. Quoted numbers: "
               f"{sum(q.verdict == 'agrees' for q in quoted)} of {len(quoted)} agree; the others "
-              "differ as errata of CONVENTIONS.md explain"
+              "differ as errata of docs/conventions.md explain"
               + ("" if all(q.verdict != 'differs: unexplained' for q in quoted)
                  else " (except those marked unexplained)") + ".", ""]
     for n in tables:

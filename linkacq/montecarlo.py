@@ -45,7 +45,7 @@ phase of the integration-window lattice.  Instead of propagating the beam over t
 Trials with similar block lengths are grouped ("buckets") so arrays stay rectangular; cost per
 trial does not grow with the scan length.
 
-Reproducibility (CONVENTIONS.md): trials are drawn in blocks of ``BLOCK_TRIALS``; block b uses
+Reproducibility (docs/conventions.md): trials are drawn in blocks of ``BLOCK_TRIALS``; block b uses
 ``np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(b,)))``; integer counts are
 summed in block order, so (scenario, trials, seed) gives identical counts for any executor or
 number of workers.
@@ -1463,7 +1463,7 @@ def deterministic_blas(fn):
     LAPACK's blocked factorisations (the Cholesky of window-mean covariances) round
     differently with different thread counts, so without this a block computed in-process
     (multi-threaded BLAS) and in a worker (one thread) could differ in the last bits —
-    CONVENTIONS.md wants the same numbers whatever runs them.
+    docs/conventions.md wants the same numbers whatever runs them.
     """
 
     @functools.wraps(fn)

@@ -17,7 +17,7 @@ and, for the LIM detection model (means of the radial jitter over integration wi
 * :func:`window_mean_covariance` — exact covariance of two window means,
 * :func:`sample_window_means` — exact joint samples of window means.
 
-Units: time s, frequency Hz, jitter µrad, PSD µrad²/Hz (one-sided, see ``CONVENTIONS.md``).
+Units: time s, frequency Hz, jitter µrad, PSD µrad²/Hz (one-sided, see ``docs/conventions.md``).
 
 How :class:`JitterSampler` is exact
 -----------------------------------

@@ -34,7 +34,7 @@ windows, hence nearly the same window means), and the offset differs by < 0.1 µ
 estimator therefore targets the polar-angle-aligned LIM, the engine's model up to these
 shifts; the agreement is checked against :func:`linkacq.montecarlo.run` in tests/test_rare.py.
 
-Reproducibility (CONVENTIONS.md)
+Reproducibility (docs/conventions.md)
 --------------------------------
 Trials come in blocks of :data:`linkacq.montecarlo.BLOCK_TRIALS`; block b draws from
 ``default_rng(SeedSequence(seed, spawn_key=(b,)))``; per-group sums are concatenated in block

@@ -3,7 +3,7 @@
 Per trial it generates the jitter for the *whole* scan on a fine uniform grid with the
 Timmer–König method (:func:`linkacq.noise.timmer_koenig`, the seed's Sec. 5.1 approach),
 propagates the beam along the whole spiral and applies the detection semantics of
-CONVENTIONS.md directly:
+docs/conventions.md directly:
 
 * HSM — every fine sample: first sample within R_d;
 * NLPM — every complete window of the random-phase lattice, energy by the trapezoid rule;

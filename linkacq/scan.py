@@ -1,4 +1,4 @@
-"""Geometry of the Archimedean scan spiral (Sec. 3, CONVENTIONS.md "Geometry").
+"""Geometry of the Archimedean scan spiral (Sec. 3, docs/conventions.md "Geometry").
 
 The nominal beam moves from the centre along ``r = D_t θ / 2π`` (θ ≥ 0, polar angle of the
 beam = θ) at constant speed γ along the arc, using the exact arc length

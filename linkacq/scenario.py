@@ -4,7 +4,7 @@ Each parameter is declared exactly once, here, with its unit, symbol, bounds, do
 and command-line flag.  Validation, the CLI, the dashboard widgets and the JSON / share-link
 form are all generated from these declarations.
 
-Units follow ``CONVENTIONS.md``: angles in µrad, time in s, frequency in Hz, scan speed in
+Units follow ``docs/conventions.md``: angles in µrad, time in s, frequency in Hz, scan speed in
 µrad/s, PSD in µrad²/Hz, LSD in µrad/√Hz.
 """
 
@@ -27,7 +27,7 @@ __all__ = [
     "preset",
 ]
 
-#: Fraction of the target distribution that the default scan extent holds (CONVENTIONS.md).
+#: Fraction of the target distribution that the default scan extent holds (docs/conventions.md).
 SCAN_COVERAGE = 1.0 - 1e-6
 
 

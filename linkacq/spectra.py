@@ -1,6 +1,6 @@
 """Beam-jitter spectra: PSD shapes, variances and autocorrelations.
 
-Conventions (see ``CONVENTIONS.md``)
+Conventions (see ``docs/conventions.md``)
 ------------------------------------
 * Units: frequency in Hz, time in s, PSD in µrad²/Hz, LSD in µrad/√Hz, angles in µrad.
 * Every spectrum is stored and returned **one-sided** and **per axis**:
@@ -513,7 +513,7 @@ class Lorentzian(Spectrum):
 
     ``S₁(0) = k·lsd²`` (k = 2 for ``sided="two"``), ``σ² = S₁(0)·f_r·π/2``, and the normalised
     autocorrelation is ``ρ(τ) = exp(−2π f_r |τ|)`` (paper Eq. 10).  The paper prints the shape as
-    ``1/(1 + f/f_r)²``, which does not give Eq. 10; that is a typo (CONVENTIONS.md) and the
+    ``1/(1 + f/f_r)²``, which does not give Eq. 10; that is a typo (docs/conventions.md) and the
     Lorentzian is what is implemented.  ``f_max`` is ``inf``; use :meth:`bandwidth`.
 
     Parameters

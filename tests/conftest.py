@@ -1,6 +1,7 @@
-"""Shared fixtures. Browser fixtures (see /work/shared/TESTING.md): Debian's Chromium, headless."""
+"""Shared fixtures. Browser fixtures (see docs/testing.md): Debian's Chromium, headless."""
 
 import os
+import shutil
 
 import pytest
 
@@ -11,6 +12,6 @@ CHROMIUM_ARGS = ["--no-sandbox", "--headless=new", "--disable-gpu",
 
 @pytest.fixture(scope="session")
 def browser_type_launch_args(browser_type_launch_args):
-    return {**browser_type_launch_args,
-            "executable_path": os.environ.get("CHROMIUM_PATH", "/usr/bin/chromium"),
-            "args": CHROMIUM_ARGS}
+    # CHROMIUM_PATH, else the `chromium` on PATH (what scripts/test checks for or installs)
+    path = os.environ.get("CHROMIUM_PATH") or shutil.which("chromium") or "/usr/bin/chromium"
+    return {**browser_type_launch_args, "executable_path": path, "args": CHROMIUM_ARGS}
