@@ -8,4 +8,6 @@ Layout of this package (the physics lives in :mod:`linkacq`; nothing here re-der
 * :mod:`app.scheduler` — the Monte Carlo scheduler: one shared process pool, a fair per-session
   queue, cancellation (no GUI import);
 * :mod:`app.main` — the Panel application (``panel serve app/main.py`` or ``linkacq serve``).
+* :mod:`app.launch` — what ``linkacq serve`` runs: ``panel serve`` with the login secrets taken
+  from the environment (never on a command line).
 """
