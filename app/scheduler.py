@@ -357,6 +357,12 @@ class Scheduler:
             self._thread.join(timeout=5)
             self._thread = None
         if ex is not None:
+            if self._pool_owned:  # our own workers: a job inside a long block is not waited for
+                for proc in list((getattr(ex, "_processes", None) or {}).values()):
+                    try:
+                        proc.kill()
+                    except Exception:
+                        pass
             ex.shutdown(wait=False, cancel_futures=True)
 
 

@@ -84,11 +84,14 @@ def test_stale_running_job_is_killed_and_others_are_requeued(pool_sched):
         wait_until(markers[1].exists, timeout=60)
         assert _running(sched, b) and not _running(sched, a)
         assert sched.stats()["pool_restarts"] == 1
+        workers = list(sched._executor._processes.values())
     finally:
         a.close()
         b.close()
         for m in markers:
             m.unlink(missing_ok=True)
+    sched.shutdown()  # kills its own workers: b's job, 60 s into its block, is not waited for
+    wait_until(lambda: not any(_alive(p.pid) for p in workers))
 
 
 def test_real_engine_points_equal_the_library_with_targets_outside_the_scan():
