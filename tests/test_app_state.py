@@ -280,10 +280,13 @@ def test_serve_reads_secrets_from_environment_and_files(monkeypatch, tmp_path):
     from linkacq.cli import CLIError
     from linkacq.commands import serve
 
-    monkeypatch.setenv("LINKACQ_BASIC_AUTH", "/run/secrets/users.json")
+    users = tmp_path / "users.json"
+    users.write_text('{"alice": "pw"}')
+    monkeypatch.setenv("LINKACQ_BASIC_AUTH", str(users))
     monkeypatch.setenv("LINKACQ_COOKIE_SECRET", "from-env")
-    assert serve.secrets(_serve_args()) == {"basic_auth": "/run/secrets/users.json",
-                                            "cookie_secret": "from-env"}
+    assert serve.secrets(_serve_args()) == {"basic_auth": str(users), "cookie_secret": "from-env"}
+    with pytest.raises(CLIError, match="users.jsn.json: not found"):  # not taken as a password
+        serve.secrets(_serve_args(basic_auth=str(tmp_path / "users.jsn.json")))
     f = tmp_path / "cookie"
     f.write_text("from-file\n")
     assert serve.secrets(_serve_args(cookie_secret_file=str(f)))["cookie_secret"] == "from-file"

@@ -103,6 +103,9 @@ def secrets(args) -> dict:
     from ..cli import CLIError
 
     auth = getattr(args, "basic_auth", None) or os.environ.get("LINKACQ_BASIC_AUTH") or None
+    if auth and auth.lower().endswith(".json") and not os.path.isfile(auth):
+        # Panel would take a mistyped path for the password itself
+        raise CLIError(f"basic auth users file {auth}: not found")
     flag, flag_file = getattr(args, "cookie_secret", None), getattr(args, "cookie_secret_file", None)
     if flag and flag_file:
         raise CLIError("--cookie-secret and --cookie-secret-file: give one of them, not both")
