@@ -165,9 +165,9 @@ def supervise(cmd: list[str], env: dict, grace: float = STOP_GRACE_S) -> int:
     """Run the server in its own process group until it exits or a stop signal arrives.
 
     The first SIGTERM / SIGINT / SIGHUP is passed on to the server (SIGHUP as SIGTERM); if the
-    server has not exited `grace` seconds later, its process group is killed. When the server
-    has exited, whatever is left of its group (fork server, pool workers) is killed too.
-    Returns the server's exit status as a shell reports it.
+    server has not exited `grace` seconds later, or at a second signal (Ctrl-C twice), its
+    process group is killed. When the server has exited, whatever is left of its group (fork
+    server, pool workers) is killed too. Returns the server's exit status as a shell reports it.
     """
     received: list[int] = []
 
@@ -193,7 +193,7 @@ def supervise(cmd: list[str], env: dict, grace: float = STOP_GRACE_S) -> int:
                 except ProcessLookupError:
                     pass
                 deadline = time.monotonic() + grace
-            if deadline is not None and time.monotonic() >= deadline:
+            if deadline is not None and (time.monotonic() >= deadline or len(received) > 1):
                 _kill_group(proc.pid)
                 rc = proc.wait()
                 break
