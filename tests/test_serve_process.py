@@ -6,7 +6,8 @@ Each test starts ``python -m linkacq serve`` on a free 127.0.0.1 port, as a user
 a headless Chromium session runs the real Monte Carlo engine on a slow scenario (LIM, a pool
 worker inside a long block) while further page requests keep the server's event loop working.
 The stop bound is the command's own guarantee (a 3 s grace, then its process group is killed),
-not a performance figure; ``benchmarks/bench_serve_stop.py`` prints the measured times.
+not a performance figure; ``benchmarks/bench_serve_stop.py`` prints the measured times. The
+last tests run the supervisor alone on a child that ignores the signals.
 """
 
 from __future__ import annotations
@@ -243,3 +244,45 @@ def test_missing_cookie_secret_file_is_one_line(tmp_path):
                        env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT)
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "not found" in r.stderr, r.stderr
+
+
+# --- the supervisor alone (no Panel): a child that ignores SIGTERM and has a child of its own --
+STUBBORN = ("import signal, subprocess, sys, time\n"
+            "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
+            "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+            "subprocess.Popen([sys.executable, '-c', 'import signal, time; "
+            "signal.signal(signal.SIGTERM, signal.SIG_IGN); time.sleep(120)'])\n"
+            "print('ready', flush=True)\n"
+            "time.sleep(120)\n")
+
+
+def _supervised(grace: float) -> subprocess.Popen:
+    code = ("import os, sys\n"
+            "from linkacq.commands.serve import supervise\n"
+            f"sys.exit(supervise([sys.executable, '-c', {STUBBORN!r}], dict(os.environ), "
+            f"grace={grace}))\n")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT)
+    assert p.stdout.readline().strip() == "ready"
+    _wait(lambda: len(psutil.Process(p.pid).children(recursive=True)) == 2, what="two children")
+    return p
+
+
+@pytest.mark.parametrize("signals, grace", [((signal.SIGTERM,), 1.0),
+                                            ((signal.SIGINT, signal.SIGINT), 60.0)],
+                         ids=["grace-expires", "second-signal"])
+def test_supervisor_kills_a_server_that_ignores_the_signal(signals, grace):
+    p = _supervised(grace)
+    tree = [psutil.Process(p.pid), *psutil.Process(p.pid).children(recursive=True)]
+    try:
+        for sig in signals:
+            p.send_signal(sig)
+            time.sleep(0.2)
+        assert p.wait(timeout=30) == 128 + signal.SIGKILL  # the server was killed
+        _wait(lambda: not any(_running(q) for q in tree), timeout=10, what="the tree gone")
+    finally:
+        for q in tree:
+            try:
+                q.kill()
+            except psutil.NoSuchProcess:
+                pass
