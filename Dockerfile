@@ -67,7 +67,7 @@ HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
 
 # `linkacq serve` passes a stop signal (SIGINT here; SIGTERM and SIGHUP too) to its server, which
 # runs in its own process group with the Monte Carlo workers, and kills that group if the server
-# has not exited 3 s later: the container stops within seconds, busy or idle, leaving nothing.
+# has not exited 2.5 s later (exit 130, not 137): the container stops within seconds, busy or idle.
 # tini as PID 1 forwards the signal and reaps zombies.
 STOPSIGNAL SIGINT
 

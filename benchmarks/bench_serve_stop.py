@@ -5,7 +5,7 @@ for ``/liveness``, and either opens one page (``idle``: the Monte Carlo pool is 
 runs) or (``busy``) drives a headless Chromium session with the real engine on a slow scenario
 (LIM) until a pool worker is computing, while three threads keep requesting pages; then it
 sends the signal and prints the seconds until no process of the tree runs any more, and the
-exit status (0: the server shut down by itself; 137: killed after the 3 s grace).
+exit status (0: the server shut down by itself; 143 / 130: killed after the 2.5 s grace).
 
     python benchmarks/bench_serve_stop.py [--repeat N] [--states idle,busy]
 
@@ -140,8 +140,9 @@ def main() -> None:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 runs = [one(sig, state, browser) for _ in range(a.repeat)]
                 ts = [r[0] for r in runs]
-                print(f"{state:4s} {signal.Signals(sig).name:7s}: stop {statistics.median(ts):.2f} s "
-                      f"median, {max(ts):.2f} s max over {len(ts)}; exit codes "
+                name = signal.Signals(sig).name
+                print(f"{state:4s} {name:7s}: stop {statistics.median(ts):.2f} s median, "
+                      f"{max(ts):.2f} s max over {len(ts)}; exit codes "
                       f"{sorted({r[1] for r in runs})}; processes left running: "
                       f"{sum(r[2] for r in runs)}", flush=True)
     finally:

@@ -17,7 +17,8 @@ process in its environment, which :mod:`app.launch` clears (see there).
 Stopping: SIGTERM, SIGINT (Ctrl-C) or SIGHUP to ``linkacq serve`` is passed on to the server,
 which runs in its own process group (with its Monte Carlo fork server and pool workers); what is
 still running :data:`STOP_GRACE_S` seconds later (a server busy in a long callback) is killed
-with SIGKILL, and the whole group is killed when the server exits — so nothing is left behind.
+with SIGKILL (exit status 128 + the stop signal: 143, 130), and the whole group is killed when
+the server exits — so nothing is left behind.
 If ``linkacq serve`` itself is killed (SIGKILL), the server gets SIGKILL too (Linux
 ``PR_SET_PDEATHSIG``) and its pool workers exit within a second (they watch their owner).
 """
@@ -34,7 +35,7 @@ from pathlib import Path
 
 #: Seconds the server has to shut down by itself after a stop signal before its process group
 #: is killed (the whole stop stays well within 5 s).
-STOP_GRACE_S = 3.0
+STOP_GRACE_S = 2.5
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 
 
@@ -106,7 +107,8 @@ def secrets(args) -> dict:
     if auth and auth.lower().endswith(".json") and not os.path.isfile(auth):
         # Panel would take a mistyped path for the password itself
         raise CLIError(f"basic auth users file {auth}: not found")
-    flag, flag_file = getattr(args, "cookie_secret", None), getattr(args, "cookie_secret_file", None)
+    flag = getattr(args, "cookie_secret", None)
+    flag_file = getattr(args, "cookie_secret_file", None)
     if flag and flag_file:
         raise CLIError("--cookie-secret and --cookie-secret-file: give one of them, not both")
     if flag:
@@ -167,7 +169,8 @@ def supervise(cmd: list[str], env: dict, grace: float = STOP_GRACE_S) -> int:
     The first SIGTERM / SIGINT / SIGHUP is passed on to the server (SIGHUP as SIGTERM); if the
     server has not exited `grace` seconds later, or at a second signal (Ctrl-C twice), its
     process group is killed. When the server has exited, whatever is left of its group (fork
-    server, pool workers) is killed too. Returns the server's exit status as a shell reports it.
+    server, pool workers) is killed too. Returns the server's exit status as a shell reports it,
+    or 128 + n for the stop signal n if the server had to be killed.
     """
     received: list[int] = []
 
@@ -195,7 +198,10 @@ def supervise(cmd: list[str], env: dict, grace: float = STOP_GRACE_S) -> int:
                 deadline = time.monotonic() + grace
             if deadline is not None and (time.monotonic() >= deadline or len(received) > 1):
                 _kill_group(proc.pid)
-                rc = proc.wait()
+                proc.wait()
+                # stopped as asked, if not by itself: the shell's status of that signal, not
+                # 137, which a container manager reads as "ignored the stop signal"
+                rc = -received[0]
                 break
     finally:
         if proc is not None:
@@ -221,7 +227,12 @@ def _run(args) -> int:
     auth = " (basic auth on)" if env.get("LINKACQ_SERVE_BASIC_AUTH") else ""
     print(f"linkacq serve: http://{args.address}:{args.port}/{auth}: " + " ".join(cmd),
           file=sys.stderr, flush=True)
-    return supervise(cmd, env)
+    rc = supervise(cmd, env)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # nothing is left to clean up: skip the interpreter's teardown of numpy, param & co., which
+    # takes up to a second on a loaded machine, so that the stop is over when the server is
+    os._exit(rc)
 
 
 def register(subparsers) -> None:
