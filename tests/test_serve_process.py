@@ -50,7 +50,8 @@ def _wait(cond, timeout=60.0, what="condition"):
 class Served:
     """``linkacq serve`` in a subprocess; its output goes to a file (read after the stop)."""
 
-    def __init__(self, tmp_path: Path, env: dict | None = None, args: tuple = ()):
+    def __init__(self, tmp_path: Path, env: dict | None = None, args: tuple = (),
+                 command: tuple = (sys.executable, "-m", "linkacq", "serve")):
         self.port = _free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         self.log_path = tmp_path / f"serve-{self.port}.log"
@@ -59,7 +60,7 @@ class Served:
         full_env["PYTHONPATH"] = str(ROOT) + (os.pathsep + full_env["PYTHONPATH"]
                                               if full_env.get("PYTHONPATH") else "")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "linkacq", "serve", "--port", str(self.port), *args],
+            [*command, "--port", str(self.port), *args],
             env=full_env, cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT)
         _wait(self._live, timeout=90, what="/liveness 200")
         self.server_pid = self._server().pid
@@ -160,6 +161,20 @@ def test_stop_signal_ends_an_idle_server_and_its_workers(tmp_path, sig):
         _stop(served, sig)
         # shut down by itself (0), or killed after the grace (128 + sig) on a loaded machine
         assert served.proc.returncode in (0, 128 + sig), served.output()
+    finally:
+        served.cleanup()
+
+
+def test_quick_start_serve_script_serves_and_stops(tmp_path):
+    """The README's first command, ``scripts/serve``, in this test's virtual environment: it
+    installs linkacq, serves the dashboard and stops with its workers on SIGINT (Ctrl-C)."""
+    served = Served(tmp_path, env={"VIRTUAL_ENV": sys.prefix},
+                    command=(str(ROOT / "scripts" / "serve"),))
+    try:
+        assert "Bokeh app running" in served.output()
+        _open_main(served)
+        _stop(served, signal.SIGINT)
+        assert served.proc.returncode in (0, 128 + signal.SIGINT), served.output()
     finally:
         served.cleanup()
 
