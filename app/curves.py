@@ -310,6 +310,12 @@ def _band_sigmas(base_json: str, name: str, freqs: tuple, f_crit: float):
 # --------------------------------------------------------------------------------------------
 # view 3: P_fail vs scan speed (Sec. 4.1, Fig. 3)
 # --------------------------------------------------------------------------------------------
+def _jitter(sc: Scenario):
+    """The jitter spectrum, or None without jitter: no shape, or a level of zero (ρ undefined)."""
+    sp = sc.spectrum()
+    return None if sp is None or not sp.rms() > 0 else sp
+
+
 def gamma_grid(sc: Scenario) -> np.ndarray:
     g = sc.scan_speed
     gmin = _num(scales(sc), "gamma_min")
@@ -322,7 +328,7 @@ def gamma_grid(sc: Scenario) -> np.ndarray:
 def gamma_data(sc: Scenario) -> ViewData:
     vd = ViewData("gamma", "scan speed γ [µrad/s]", "P_fail", logx=True)
     g = gamma_grid(sc)
-    sp = sc.spectrum()
+    sp = _jitter(sc)
     rd = effective_detection_radius(sc)
     f_crit = g / (4.0 * rd)  # Eq. 12
     t_rev = math.sqrt(math.pi / 2.0) * sc.sigma_uc * 2.0 * math.pi / g  # Eq. 8
@@ -359,7 +365,7 @@ def spectrum_data(sc: Scenario) -> ViewData:
     vd.vlines.update(marks)
     finite = [v for v in marks.values() if math.isfinite(v) and v > 0]
     f = np.geomspace(min(finite) / 100.0, max(finite) * 100.0, 400)
-    sp = sc.spectrum()
+    sp = _jitter(sc)
     psd = np.zeros_like(f) if sp is None else np.asarray(sp.psd(f), float)
     psd = np.where(psd > 0, psd, np.nan)
     vd.curves["PSD S₁(f)"] = (f, psd)

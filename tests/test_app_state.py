@@ -101,6 +101,15 @@ def test_every_view_exports(view):
     assert len(text.splitlines()) > 2
 
 
+@pytest.mark.parametrize("view", curves.VIEWS)
+@pytest.mark.parametrize("no_jitter", [dict(lsd=0.0), dict(psd_shape="none"),
+                                       dict(psd_shape="lorentz", lsd=0.0)], ids=str)
+def test_every_view_draws_without_jitter(view, no_jitter):
+    """A level of zero is a valid scenario (no jitter): each view draws, with ρ taken as 0."""
+    vd = curves.view_data(view, preset("M1", **no_jitter))
+    assert vd.curves and all(len(x) == len(y) > 0 for x, y in vd.curves.values())
+
+
 # --- Monte Carlo scheduler (fake run, thread executor) -------------------------------------
 @pytest.fixture
 def sched(monkeypatch):
