@@ -32,6 +32,7 @@ import numpy as np
 from scipy import optimize, special
 
 __all__ = [
+    "EXPLICIT_MAX_TRACKS",
     "MAX_TRACKS",
     "SCALES_UNITS",
     "TRACK_TOL",
@@ -45,6 +46,7 @@ __all__ = [
     "drift_per_rev_from_velocity",
     "effective_pitch",
     "f_min",
+    "far_field_limit",
     "gamma_min",
     "max_rolloff",
     "mean_acquisition_time",
@@ -61,6 +63,7 @@ __all__ = [
     "tolerable_sigma",
     "track_correlation",
     "track_miss_probability",
+    "track_sum",
     "velocity_from_drift_per_rev",
     "window_detection_radius",
     "window_product_p_fail",
@@ -435,7 +438,8 @@ def _tail_hit_bound(n_half, sigma, radius, pitch):
     a = 2.0 * n_half * h
     z = (a - radius) / sigma
     q = 0.5 * special.erfc(z / _SQRT2)
-    phi = np.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi)
+    with np.errstate(over="ignore", under="ignore"):  # z huge for tiny σ: φ(z) = 0
+        phi = np.exp(-0.5 * np.minimum(z * z, 1e4)) / math.sqrt(2.0 * math.pi)
     return q + sigma * (phi - z * q) / h
 
 
@@ -472,8 +476,130 @@ def auto_tracks(sigma, detection_radius, pitch, tol=TRACK_TOL, max_tracks=MAX_TR
         n_half = max(1, math.ceil((r + 0.5 * pitch) / pitch))
         return int(min(2 * n_half, max_tracks))
     n_half = np.arange(1, max_tracks // 2 + 1)
-    ok = np.flatnonzero(_tail_hit_bound(n_half, s, r, pitch) < tol)
+    n_radii = max(1, np.size(detection_radius))  # every window has its own omitted tracks
+    ok = np.flatnonzero(n_radii * _tail_hit_bound(n_half, s, r, pitch) < tol)
     return int(2 * n_half[ok[0]]) if ok.size else int(max_tracks)
+
+
+# --- the far tracks: Poisson-summed form (σ ≫ D_t') ------------------------------------------
+#: Largest ρ = 2R/(σ√(2π)) for which the Poisson bound (:func:`_poisson_bound`) is tried.
+_RHO_MAX = 0.9
+#: Most explicit tracks the automatic count uses where the Poisson form does not apply yet.
+EXPLICIT_MAX_TRACKS = 4000
+#: Below this an explicitly summed P_fail is 0 to double precision whatever the omitted tracks.
+_P_UNDERFLOW = 1e-300
+
+
+def _poisson_bound(sigma, radius, pitch):
+    """Bound B on ``max_x |S(x) − S̄|``, S(x) = Σ_{k∈Z} log P_miss(x − kD) (all tracks, Eq. 5).
+
+    S is D-periodic; by Poisson summation ``S(x) = (1/D) Σ_m f̂(m/D) e^{2πimx/D}`` with
+    ``f = log(1 − h)`` and h the hit probability of one track (Eq. 4), ``h = 1_[−R,R] * N(0,σ²)``,
+    ``ĥ(ξ) = sin(2πξR)/(πξ)·e^{−2π²σ²ξ²}``, so ``|ĥ| <= 2R e^{−2π²σ²ξ²}``.  With
+    ``f = −Σ_n hⁿ/n`` and ``ĥⁿ`` the n-fold convolution,
+    ``|f̂(ξ)| <= 2R Σ_n ρ^{n−1} n^{−3/2} e^{−2π²σ²ξ²/n}``, ρ = 2R/(σ√(2π)) (< 1 needed), hence
+    ``B = (4R/D) Σ_{n>=1} ρ^{n−1} n^{−3/2} Σ_{m>=1} e^{−c m²/n}``, c = 2π²σ²/D².  The sum over
+    m is bounded by ``e^{−c/n}/(1 − e^{−3c/n})`` (m² >= 3m − 2) and the n-sum is cut where
+    ρⁿ < 1e-20 with a closed-form bound on the rest.  Returns inf where ρ > 0.9.
+    """
+    if sigma <= 0.0:
+        return math.inf
+    rho = 2.0 * radius / (sigma * math.sqrt(2.0 * math.pi))
+    if rho > _RHO_MAX:
+        return math.inf
+    c = 2.0 * math.pi**2 * sigma * sigma / (pitch * pitch)
+    if rho == 0.0:
+        n_max = 1
+    else:
+        n_max = max(1, math.ceil(-46.1 / math.log(rho)))  # ρ^n < 1e-20
+    n = np.arange(1, n_max + 1, dtype=float)
+    with np.errstate(under="ignore", over="ignore"):
+        terms = rho ** (n - 1.0) * n**-1.5 * np.exp(-c / n) / -np.expm1(-3.0 * c / n)
+        tail = rho**n_max / (1.0 - rho) * (1.0 + (n_max + 1.0) / ((1.0 - rho) * 3.0 * c))
+    return float(4.0 * radius / pitch * (np.sum(terms) + tail))
+
+
+#: Composite Gauss–Legendre rule on t = u/σ ∈ [0, T] for the mean of log P_miss.
+_FAR_PIECE = 0.25
+_FAR_ORDER = 8
+_FAR_T_EXTRA = 14.0  # h(t) <= Q(t − R/σ): beyond R/σ + 14 the integrand is < 1e-44 of its peak
+_FAR_T, _FAR_W = np.polynomial.legendre.leggauss(_FAR_ORDER)
+
+
+def _mean_log_miss(sigma, radius, pitch):
+    """``S̄ = (1/D) ∫_R log P_miss(u) du`` for an array of σ > 0 (the m = 0 term of the
+    Poisson sum, see :func:`_poisson_bound`).
+
+    ``log(1 − h) = −h + r`` with ``∫ h du = 2R`` exactly, so ``S̄ = (−2R + ∫ r du)/D`` with
+    ``r = log(1 − h) + h = O(h²)``; the r integral is a composite Gauss–Legendre rule in
+    t = u/σ (h is smooth on the scale σ where this form is used, R/σ < 1.13).  As σ → ∞,
+    ∫ r → 0 and S̄ → −2R/D.
+    """
+    sigma = np.asarray(sigma, dtype=float)
+    a = radius / sigma  # (S,)
+    t_end = a + _FAR_T_EXTRA
+    n_pieces = int(math.ceil(float(np.max(t_end)) / _FAR_PIECE))
+    frac = (np.arange(n_pieces)[:, None] + 0.5 * (_FAR_T[None, :] + 1.0)).ravel() / n_pieces
+    wts = np.tile(0.5 * _FAR_W, n_pieces) / n_pieces  # on [0, 1]
+    t = t_end[:, None] * frac[None, :]  # (S, M)
+    aa = a[:, None]
+    h = 0.5 * (special.erfc((t - aa) / _SQRT2) - special.erfc((t + aa) / _SQRT2))
+    h = np.clip(h, 0.0, 1.0)
+    with np.errstate(divide="ignore"):
+        r = np.where(h < 1e-4, -h * h * (0.5 + h * (1.0 / 3.0 + 0.25 * h)), np.log1p(-h) + h)
+    integral = 2.0 * sigma * t_end * np.sum(wts * r, axis=1)  # ∫_R r du (r even in u)
+    return (-2.0 * radius + integral) / pitch
+
+
+def far_field_limit(detection_radius, pitch, window_radii=None):
+    """σ → ∞ limit of P_fail (Eq. 6, all tracks): ``exp(−2 Σ_w R_w / D_t')``.
+
+    Derivation: with the hit probability h of one track (Eq. 4), ``log P_tot(x) =
+    Σ_k log(1 − h(x − kD))``; for σ ≫ D the sum over k is the integral ``(1/D) ∫ log(1 − h)
+    du`` (Poisson, :func:`_poisson_bound`) and ``log(1 − h) → −h`` as h = O(R/σ) → 0, with
+    ``∫ h du = 2R``.  Each window multiplies in its own tracks (Eq. 13), so their radii add.
+    For finite σ the terms ``−h²/2 − …`` make P_fail smaller: the limit is approached from
+    below.
+    """
+    radii = np.atleast_1d(np.asarray(detection_radius if window_radii is None else window_radii,
+                                     dtype=float))
+    return float(math.exp(-2.0 * float(np.sum(radii[radii > 0.0])) / float(pitch)))
+
+
+def _far_rows(sigma, radii, pitch, tol):
+    """Mask of the σ (array) for which the Poisson form is within ``tol`` relative."""
+    uniq, mult = np.unique(radii, return_counts=True)
+    bound = np.array([sum(m * _poisson_bound(float(s), float(r), pitch) for r, m in zip(uniq, mult))
+                      for s in sigma])
+    return np.expm1(bound) <= tol
+
+
+def track_sum(sigma, detection_radius, pitch, tol=TRACK_TOL):
+    """How :func:`p_fail` with the automatic track count sums over the tracks at ``sigma``.
+
+    Returns ``(n_tracks, form)``: the explicit count 2N used for the σ that are summed
+    explicitly (0 if none is) and ``form``, one of ``"explicit"``, ``"poisson"`` (every σ by
+    the Poisson-summed form, all tracks) or ``"explicit+poisson"``.
+    """
+    sig = np.atleast_1d(np.asarray(sigma, dtype=float)).ravel()
+    radii = np.atleast_1d(np.asarray(detection_radius, dtype=float))
+    radii = radii[radii > 0.0]
+    if radii.size == 0:
+        return 0, "explicit"
+    far = _far_rows(sig, radii, float(pitch), tol)
+    n = auto_tracks(sig[~far], radii, pitch, tol, EXPLICIT_MAX_TRACKS) if (~far).any() else 0
+    form = "poisson" if far.all() else ("explicit+poisson" if far.any() else "explicit")
+    return int(n), form
+
+
+def _far_p_fail(sigma, radii, pitch):
+    """P_fail from the Poisson form: ``exp(Σ_w S̄_w)`` (relative error <= e^B − 1)."""
+    uniq, mult = np.unique(radii, return_counts=True)
+    total = np.zeros(np.shape(sigma))
+    for r, m in zip(uniq, mult):
+        total += m * _mean_log_miss(sigma, float(r), pitch)
+    with np.errstate(under="ignore"):
+        return np.exp(total)
 
 
 # --- quadrature over the offset (Eq. 6) ------------------------------------------------------
@@ -633,8 +759,11 @@ def p_fail(sigma, detection_radius, pitch, n_tracks=None, drift_per_rev=0.0, n_w
     piece (about 84 nodes per σ).  Measured against adaptive quad over D_t = 0.3–2.5 R_d,
     σ = 0.01–3 R_d, 2–8 tracks and multi-window products: relative error <= 6e-8 where
     P > 1e-12 and <= 6e-6 down to P = 1e-300 (the tests require 1e-6 against
-    ``scipy.integrate.quad``).  With ``n_tracks=None`` and σ so large that more than
-    :data:`MAX_TRACKS` tracks would be needed, the count is capped there (P then slightly low).
+    ``scipy.integrate.quad``).  With ``n_tracks=None`` the product runs over *all* tracks
+    k ∈ Z to relative accuracy ``tol``: explicitly over the :func:`auto_tracks` count where
+    σ is small, and for σ ≫ D_t' by the Poisson-summed form ``exp((1/D') Σ_w ∫ log P_miss
+    du)`` with a computed bound on the neglected periodic terms (:func:`_poisson_bound`);
+    P_fail then tends to ``exp(−2 Σ_w R_w / D_t')`` as σ → ∞ (:func:`far_field_limit`).
 
     Parameters
     ----------
@@ -645,7 +774,7 @@ def p_fail(sigma, detection_radius, pitch, n_tracks=None, drift_per_rev=0.0, n_w
     pitch : float
         Track pitch D_t [µrad], ``> 0``.
     n_tracks : int or None, optional
-        2N, even; ``None`` or 0 = automatic (:func:`auto_tracks` with ``tol``).
+        2N, even (exactly those tracks); ``None`` or 0 = all tracks, to ``tol``.
     drift_per_rev : float, optional
         Radial beam drift per revolution [µrad] (positive outwards widens the pitch), Eq. 7.
     n_windows : int, optional
@@ -676,11 +805,47 @@ def p_fail(sigma, detection_radius, pitch, n_tracks=None, drift_per_rev=0.0, n_w
         radii = paired_window_radii(one_side, nw)
     else:
         radii = np.array([rd])
-    if not n_tracks:
-        n_tracks = auto_tracks(sig, radii, d, tol)
     flat = sig.ravel()
-    out = _p_fail_radii(flat, radii, d, n_tracks).reshape(sig.shape)
-    return _out(out)
+    if n_tracks:
+        out = _p_fail_radii(flat, radii, d, n_tracks)
+    else:
+        out = _p_fail_all_tracks(flat, radii, d, tol)
+    return _out(out.reshape(sig.shape))
+
+
+def _p_fail_all_tracks(sigma, radii, pitch, tol):
+    """P_fail over *all* tracks k ∈ Z to relative accuracy ``tol`` (automatic track count).
+
+    Each σ takes the Poisson form (:func:`_far_p_fail`) where its bound (:func:`_poisson_bound`)
+    is below ``tol``, else the explicit product over the 2N tracks of :func:`auto_tracks`
+    (up to :data:`EXPLICIT_MAX_TRACKS`; the omitted tracks change P by less than ``tol``
+    relative).  Where neither holds the explicit value is an upper bound (every omitted
+    factor is <= 1): accepted if below 1e-300 (0 to double precision), refused otherwise.
+    """
+    radii = np.asarray([r for r in np.atleast_1d(radii) if r > 0.0], dtype=float)
+    if radii.size == 0:
+        return np.ones_like(sigma)  # no window can detect
+    out = np.empty_like(sigma)
+    far = _far_rows(sigma, radii, pitch, tol)
+    if far.any():
+        out[far] = _far_p_fail(sigma[far], radii, pitch)
+    near = ~far
+    if near.any():
+        s = sigma[near]
+        n = auto_tracks(s, radii, pitch, tol, max_tracks=EXPLICIT_MAX_TRACKS)
+        p = _p_fail_radii(s, radii, pitch, n)
+        pos = s > 0.0
+        if pos.any():
+            tail = radii.size * _tail_hit_bound(n // 2, s[pos], radii.max(), pitch)
+            bad = s[pos][(tail >= tol) & (p[pos] >= _P_UNDERFLOW)]
+            if bad.size:
+                raise ValueError(
+                    f"sigma = {float(bad[0]):g} µrad: the analytic P_fail with R_d = "
+                    f"{radii.max():g} µrad and D_t' = {pitch:g} µrad needs more than "
+                    f"{EXPLICIT_MAX_TRACKS} tracks to be accurate to {tol:g}: allowed a ratio "
+                    f"R_d/D_t' of a few hundred at most at this σ")
+        out[near] = p
+    return np.clip(out, 0.0, 1.0)
 
 
 def window_radii_for_passage(detection_radius, n_windows):
@@ -726,7 +891,9 @@ def tolerable_sigma(detection_radius, pitch, target, n_tracks=None, drift_per_re
     -------
     float
         σ [µrad]; **0.0** if the target is missed already at σ = 0 (a gap of fraction >=
-        target), ``inf`` if it is met for every σ up to 1e6 R_d.
+        target); ``inf`` if no σ reaches the target: with all tracks (``n_tracks`` automatic)
+        P_fail stays below its σ → ∞ limit exp(−2R_d/D_t') (:func:`far_field_limit`), so a
+        target at or above that limit is met for every σ (:data:`UNDEFINED_NOTES`).
     """
     rd = _positive("detection_radius", detection_radius, "µrad")
     target = float(target)
@@ -738,6 +905,10 @@ def tolerable_sigma(detection_radius, pitch, target, n_tracks=None, drift_per_re
 
     if p_fail(0.0, rd, d, n_tracks) > target:
         return 0.0
+    if not n_tracks and target >= far_field_limit(rd, d):
+        # all tracks: P_fail rises with σ towards exp(−2R_d/D_t') from below, so no σ reaches
+        # the target (a finite 2N instead tends to 1 and always crosses it)
+        return math.inf
     lo = rd * 1e-3
     while p_fail(lo, rd, d, n_tracks) > target:
         lo *= 0.1
@@ -749,7 +920,7 @@ def tolerable_sigma(detection_radius, pitch, target, n_tracks=None, drift_per_re
         if p_fail(hi, rd, d, n_tracks) > target:
             break
         lo = hi
-        if hi > 1e6 * rd:
+        if hi > 1e300:
             return math.inf
     # f is continuous in log σ; P > 0 for σ > 0 so the log is finite in the bracket
     return float(math.exp(optimize.brentq(_log_ratio(rd, d, n_tracks, target), math.log(lo),
@@ -1134,6 +1305,9 @@ def scenario_p_fail(scenario, sigma, n_windows=1):
 #: What a non-finite (nan) tolerance of :func:`scales` / :func:`tolerable_drift` means, for
 #: the CLI and the dashboard to print instead of "nan".
 UNDEFINED_NOTES = {
+    "tolerable_sigma": "any: no σ reaches the target (P_fail stays below its σ → ∞ limit "
+                       "exp(−2R_d/D_t'))",
+    "tolerable_sigma_over_rd": "any: no σ reaches the target",
     "tolerable_drift_per_rev": "none: P_fail exceeds the target already without drift",
     "tolerable_radial_velocity": "none: P_fail exceeds the target already without drift",
     "tolerable_pitch": "none: no track pitch down to 1e-3 R_d meets the target",

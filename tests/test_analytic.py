@@ -452,3 +452,98 @@ def test_bad_inputs_raise_value_error():
         A.p_fail(1.0, -RD, 203.0)
     with pytest.raises(ValueError, match="n_tracks"):
         A.p_fail(1.0, RD, 203.0, n_tracks=3)
+
+
+# --- all tracks for σ ≫ D_t: the Poisson-summed far tracks (issue 12 a) ----------------------
+def test_sigma_to_infinity_limit_of_eq6():
+    """σ → ∞: P_fail → exp(−2R_d/D_t'), approached from below.
+
+    Derivation: P_tot(x) = Π_k (1 − h(x − kD)) (Eq. 5) with h(u) = P(|u − ε| < R), ε ~ N(0, σ²)
+    (Eq. 4), i.e. h = 1_[−R,R] * N(0,σ²), ∫h du = 2R and h <= 2R/(σ√(2π)).  For σ ≫ D the sum
+    Σ_k log(1 − h(x − kD)) is D-periodic and smooth on the scale σ, so by Poisson summation it
+    equals (1/D)∫log(1 − h) du up to terms ~ exp(−2π²σ²/D²); log(1 − h) = −h − h²/2 − …, so
+    log P = −2R/D − (1/2D)∫h² − … → −2R/D.  To next order h ≈ 2R·N(0,σ²)(u), ∫h² =
+    2R²/(σ√π): P ≈ exp(−2R/D)·exp(−R²/(σ D √π)) < exp(−2R/D).  With several windows each
+    adds its own tracks (Eq. 13): exp(−2 Σ_w R_w / D').
+    """
+    d = 203.0
+    limit = math.exp(-2 * RD / d)
+    assert limit == pytest.approx(0.2645, abs=1e-4)
+    assert A.far_field_limit(RD, d) == pytest.approx(limit, rel=1e-15)
+    assert A.p_fail(1e12, RD, d) == pytest.approx(limit, rel=1e-9)
+    for s in (1e4, 1e5, 1e6):
+        p = A.p_fail(s, RD, d)
+        assert p < limit
+        assert p == pytest.approx(limit * math.exp(-RD**2 / (s * d * math.sqrt(math.pi))),
+                                  rel=3 * (RD / s) ** 2 + 1e-9)
+    # with drift: D_t' = D_t + d
+    assert A.p_fail(1e9, RD, 150.0, drift_per_rev=53.0) == pytest.approx(limit, rel=1e-7)
+    # windows: their radii add
+    radii = [RD, RD, 99.16, 99.16, 40.0]
+    w_limit = math.exp(-2 * sum(radii) / d)
+    assert A.far_field_limit(RD, d, window_radii=radii) == pytest.approx(w_limit, rel=1e-15)
+    assert A.p_fail(1e10, RD, d, window_radii=radii) == pytest.approx(w_limit, rel=1e-7)
+    p = A.p_fail(np.array([1e5, 1e6, 1e7]), RD, d, window_radii=radii)
+    assert np.all(p < w_limit) and np.all(np.diff(p) > 0)
+
+
+@pytest.mark.parametrize("rd, d, sigma, radii", [
+    (RD, 203.0, 3000.0, None),
+    (RD, 203.0, 1e4, None),
+    (RD, 20.0, 500.0, None),
+    (RD, 203.0, 2000.0, [RD, RD, 99.16, 99.16]),
+    (5.0, 203.0, 400.0, None),
+])
+def test_automatic_count_matches_brute_force_over_many_tracks(rd, d, sigma, radii):
+    # brute force: the explicit product over far more tracks than reach the target
+    # (|k| D up to R + 9σ: the omitted tracks hit with probability < 1e-19 each)
+    half = math.ceil((rd + 9 * sigma) / d) + 1
+    brute = A.p_fail(sigma, rd, d, n_tracks=2 * half, window_radii=radii)
+    assert A.p_fail(sigma, rd, d, window_radii=radii) == pytest.approx(brute, rel=1e-6)
+
+
+def test_smooth_and_monotone_across_the_switch_to_the_poisson_form():
+    s = np.geomspace(50.0, 5e4, 300)
+    for d in (20.0, 203.0, 600.0):
+        p = A.p_fail(s, RD, d)
+        assert np.all(np.diff(p) >= -1e-9 * p[1:])
+        assert np.all(p < A.far_field_limit(RD, d))
+        n, form = A.track_sum(s, RD, d)
+        assert form == "explicit+poisson" and 2 <= n <= A.EXPLICIT_MAX_TRACKS
+
+
+def test_poisson_bound_is_a_bound():
+    # at σ ≈ D the bound is not yet tiny; where it is below 1e-3 the Poisson form must be
+    # within the bound of the brute-force product
+    d = 203.0
+    for s in (200.0, 250.0, 300.0):
+        b = A._poisson_bound(s, RD, d)
+        assert 1e-12 < b < 3e-3  # where the bound is not negligible
+        half = math.ceil((RD + 9 * s) / d) + 1
+        brute = A.p_fail(s, RD, d, n_tracks=2 * half)
+        far = float(A._far_p_fail(np.array([s]), np.array([RD]), d)[0])
+        assert abs(far / brute - 1) <= math.expm1(b) + 1e-12
+
+
+def test_tolerable_sigma_when_no_sigma_reaches_the_target():
+    d = 203.0
+    limit = A.far_field_limit(RD, d)
+    for target in (0.5, limit):
+        s = A.tolerable_sigma(RD, d, target)
+        assert s == math.inf
+        assert "no σ reaches the target" in A.undefined_note("tolerable_sigma", s)
+    # just below the limit a (large) finite σ exists and is the crossing
+    for target in (0.26, 0.2644):
+        s = A.tolerable_sigma(RD, d, target)
+        assert math.isfinite(s) and s > 1e3
+        assert A.p_fail(s, RD, d) == pytest.approx(target, rel=1e-7)
+    # a finite number of tracks tends to 1 and does cross
+    assert math.isfinite(A.tolerable_sigma(RD, d, 0.5, n_tracks=8))
+    # tolerable drift and pitch at a large σ agree with the limit formula exp(−2R/D')
+    sigma = 1e5
+    assert math.isnan(A.tolerable_drift(RD, d, sigma, 0.2))  # P(σ) = 0.264 > 0.2 at d = 0
+    dr = A.tolerable_drift(RD, d, sigma, 0.3)
+    assert A.p_fail(sigma, RD, d, drift_per_rev=dr) == pytest.approx(0.3, rel=1e-7)
+    assert d + dr == pytest.approx(-2 * RD / math.log(0.3), rel=1e-3)
+    pitch = A.tolerable_pitch(RD, sigma, 0.2)
+    assert pitch == pytest.approx(-2 * RD / math.log(0.2), rel=1e-3)

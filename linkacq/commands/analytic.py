@@ -130,8 +130,12 @@ def _run_analytic(args) -> int:
     if windows == "auto":
         windows = analytic.n_windows_in_passage(rd, sc.scan_speed, sc.integration_time)
     p = _library(analytic.scenario_p_fail, sc, sigma_in, n_windows=windows)
-    # the count p_fail used: the declared one, or the automatic one (largest σ, R_d(1) decide)
-    n_tracks = sc.analytic_tracks or analytic.auto_tracks(sigma_in, rd, sc.effective_pitch)
+    # the count p_fail used: the declared one, or the automatic one (largest σ, R_d(1) decide;
+    # σ ≫ D_t' take all tracks in the Poisson-summed form)
+    if sc.analytic_tracks:
+        n_tracks, track_form = sc.analytic_tracks, "explicit"
+    else:
+        n_tracks, track_form = analytic.track_sum(sigma_in, rd, sc.effective_pitch)
     result = {
         "p_fail": p,
         "sigma": sigma_in,
@@ -140,6 +144,7 @@ def _run_analytic(args) -> int:
         "track_pitch": sc.track_pitch,
         "effective_pitch": sc.effective_pitch,
         "n_tracks": int(n_tracks),
+        "track_sum": track_form,
         "n_windows": int(windows),
     }
     if windows > 1:
