@@ -1374,6 +1374,8 @@ def scales(scenario) -> dict:
       D_t' (Eq. 7); ``radial_velocity`` v_r of the drift.
     * ``jitter_rms_axis`` (whole spectrum, per axis), ``jitter_rms_total`` (× √dof),
       ``sigma_f_crit`` (Eq. 15, per axis, up to f_crit).
+    * ``n_tracks``: the explicit 2N of the product (0: all tracks in the Poisson-summed form,
+      σ ≫ D_t', see :func:`p_fail`).
     * ``p_fail``: Eq. 6 at σ = ``sigma_f_crit`` — the worst-case estimate of Sec. 4.2;
       ``p_fail_window_asymptote``: the uncorrelated-window product at the same σ.
     * ``tolerable_sigma`` at ``target_p_fail`` (with the scenario's drift);
@@ -1435,8 +1437,8 @@ def scales(scenario) -> dict:
         out["sigma_f_crit"] = float(band_limited_sigma(spec, f_crit))
     sigma = out["sigma_f_crit"]
     if rd > 0.0:
-        n_used = n_tracks or auto_tracks(sigma, rd, d_eff)
-        p = float(p_fail(sigma, rd, sc.track_pitch, n_tracks=n_used,
+        n_used = n_tracks or track_sum(sigma, rd, d_eff)[0]  # 0: all tracks, Poisson form
+        p = float(p_fail(sigma, rd, sc.track_pitch, n_tracks=n_tracks,
                          drift_per_rev=sc.drift_per_rev))
         p_w = float(scenario_p_fail(sc, sigma, n_windows=n_w)) if n_w > 1 else p
         tol_s = tolerable_sigma(rd, sc.track_pitch, sc.target_p_fail, n_tracks,

@@ -60,6 +60,12 @@ LINEAR_RTOL = 1e-6
 # Largest (nodes × τ) block evaluated at once by the Filon sum (memory cap, ~16 MB / array).
 _FILON_BLOCK = 2_000_000
 
+#: Frequencies a table may hold [Hz]: 0, or within the declared frequency bounds of the
+#: scenario (f_cut, f_r, f_low, f_high: 1e-9 … 1e9 Hz).  Outside them the spectrum's time
+#: scales (1/f) overflow the sampling and root finding of the consumers.
+TABLE_F_MIN = 1e-9
+TABLE_F_MAX = 1e9
+
 _LSD_UNIT = "µrad/√Hz"
 _PSD_UNIT = "µrad²/Hz"
 
@@ -761,6 +767,11 @@ class TabulatedSpectrum(Spectrum):
             if bad.size:
                 i = bad[0]
                 raise ValueError(f"{name}[{i}] = {_fmt(arr[i])} {unit} is out of range: must be >= 0 {unit}")
+        bad = np.flatnonzero(((fa > 0) & (fa < TABLE_F_MIN)) | (fa > TABLE_F_MAX))
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"f[{i}] = {_fmt(fa[i])} Hz is out of range: table frequencies must "
+                             f"be 0 or in [{_fmt(TABLE_F_MIN)}, {_fmt(TABLE_F_MAX)}] Hz")
         bad = np.flatnonzero(np.diff(fa) <= 0)
         if bad.size:
             i = bad[0] + 1
@@ -771,7 +782,14 @@ class TabulatedSpectrum(Spectrum):
         self._f_in = fa
         self._p_in = pa
         self._f = fa
-        self._s = _side_factor(sided) * pa
+        with np.errstate(over="ignore"):
+            self._s = _side_factor(sided) * pa
+        bad = np.flatnonzero(~np.isfinite(self._s))
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"psd[{i}] = {_fmt(pa[i])} {_PSD_UNIT} is too large: its one-sided "
+                             f"value overflows double precision (allowed < "
+                             f"{_fmt(np.finfo(float).max / _side_factor(sided))} {_PSD_UNIT})")
         s0, s1 = self._s[:-1], self._s[1:]
         f0, f1 = self._f[:-1], self._f[1:]
         self._is_log = (f0 > 0) & (s0 > 0) & (s1 > 0)
@@ -779,7 +797,12 @@ class TabulatedSpectrum(Spectrum):
             alpha = np.log(s1 / s0) / np.log(f1 / f0)
         self._alpha = np.where(self._is_log, alpha, 0.0)
         self._slope = (s1 - s0) / (f1 - f0)
-        self._cum = np.concatenate([[0.0], np.cumsum(self._segment_integral(np.arange(f0.size), f1))])
+        with np.errstate(over="ignore", invalid="ignore"):
+            self._cum = np.concatenate([[0.0], np.cumsum(self._segment_integral(np.arange(f0.size), f1))])
+        if not np.all(np.isfinite(self._cum)):
+            raise ValueError(f"psd: the table's total power (variance) overflows double precision "
+                             f"(PSD up to {_fmt(float(pa.max()))} {_PSD_UNIT} over "
+                             f"{_fmt(float(fa[-1] - fa[0]))} Hz)")
 
     @staticmethod
     def _as_1d(name: str, x: Any) -> np.ndarray:

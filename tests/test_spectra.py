@@ -411,3 +411,25 @@ def test_scaling_and_correlation_bounds(s, rms):
     rho = t.autocorrelation(tau)
     assert rho[0] == pytest.approx(1.0)
     assert np.all(np.abs(rho) <= 1.0 + 1e-6)
+
+
+# ----------------------------------------------------------------- overflowing tables (issue 12 d)
+def test_table_whose_one_sided_psd_overflows_is_refused():
+    # 1e308 two-sided is 2e308 one-sided: inf, which used to give RMS 0 and "meets the target"
+    with pytest.raises(ValueError, match=r"psd\[0\] = 1e\+308 .*overflows"):
+        TabulatedSpectrum([0.01, 1.0], [1e308, 1e308], sided="two")
+    # one-sided the same value is finite, and so is its power
+    assert math.isfinite(TabulatedSpectrum([0.01, 1.0], [1e308, 1e308], sided="one").rms())
+
+
+def test_table_whose_total_power_overflows_is_refused():
+    with pytest.raises(ValueError, match="total power .* overflows"):
+        TabulatedSpectrum([0.01, 1e9], [1e306, 1e306], sided="one")
+
+
+@pytest.mark.parametrize("f", [[1e-300, 2e-300], [0.0, 1e-12], [1.0, 2e9]])
+def test_table_frequencies_outside_the_declared_bounds_are_refused(f):
+    # near 1e-300 Hz the bandwidth search failed ("Failed to converge after 100 iterations")
+    with pytest.raises(ValueError, match=r"table frequencies must be 0 or in \[1e-09, 1e\+09\] Hz"):
+        TabulatedSpectrum(f, [1.0, 1.0])
+    assert TabulatedSpectrum([0.0, 1e-9, 1e9], [1.0, 1.0, 1.0]).rms() > 0
