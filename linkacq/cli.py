@@ -14,6 +14,8 @@ import argparse
 import importlib
 import json
 import math
+import os
+import pathlib
 import re
 import sys
 from typing import Any, Callable, Sequence
@@ -53,10 +55,35 @@ def int_arg(name: str, minimum: int = 0):
     return parse
 
 
-def _float_or_none(text: str):
-    if text.strip().lower() in ("", "none", "auto"):
-        return None
-    return float(text)
+#: What an empty flag value ("", "none", "auto") of an optional quantity gives: its
+#: documented empty meaning (None), overriding a preset or a scenario file.
+EMPTY = object()
+
+
+def _quantity_arg(flag: str, p) -> Callable[[str], Any]:
+    """An argparse type for a Quantity: a number, or empty/none/auto where the parameter may be
+    empty (``beam_waist`` …); anything else is refused naming the flag, unit and range."""
+    from .scenario import _range_text
+
+    unit = getattr(p, "unit", "")
+    allowed = _range_text(p.bounds or (None, None), p.inclusive_bounds, unit)
+
+    def parse(text: str):
+        t = text.strip()
+        if t.lower() in ("", "none", "auto"):
+            if p.allow_None:
+                return EMPTY
+            raise argparse.ArgumentTypeError(
+                f"{flag} = {text!r} is empty: give {p.name}{' in ' + unit if unit else ''}, "
+                f"allowed {allowed}")
+        try:
+            return float(t)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{flag} = {text!r} is not a number: {p.name}{' in ' + unit if unit else ''}, "
+                f"allowed {allowed}") from None
+
+    return parse
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence[str] = ()) -> None:
@@ -81,10 +108,11 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence
             g.add_argument(flag, dest=name, type=kind, choices=p.objects, default=None,
                            help=f"{doc} (default {p.default})")
         elif isinstance(p, Count):
-            g.add_argument(flag, dest=name, type=int, default=None,
-                           help=f"{doc} (default {p.default})")
+            g.add_argument(flag, dest=name, type=int_arg(flag, p.bounds[0] if p.bounds else 0),
+                           default=None, help=f"{doc} (default {p.default})")
         elif isinstance(p, Quantity):
-            g.add_argument(flag, dest=name, type=_float_or_none, default=None, metavar=unit or "X",
+            g.add_argument(flag, dest=name, type=_quantity_arg(flag, p), default=None,
+                           metavar=unit or "X",
                            help=f"{doc} [{unit}] (default {p.default})" if unit else doc)
 
 
@@ -105,35 +133,72 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     from . import spectra
     from .scenario import PRESETS, _preset_key
 
+    from .scenario import not_applicable, parse_spec
+
+    for flag, dest in (("--preset", "preset"), ("--scenario", "scenario"),
+                       ("--psd-file", "psd_file")):
+        v = getattr(args, dest, None)
+        if v is not None and not str(v).strip():
+            raise CLIError(f"{flag} = {v!r} is empty: give a "
+                           + ("preset name" if dest == "preset" else "file path"))
     values: dict[str, Any] = {}
     if getattr(args, "preset", None):
         values.update(PRESETS[_preset_key(args.preset)])
     if getattr(args, "scenario", None):
         try:
-            with open(args.scenario, encoding="utf-8") as fh:
+            with open(args.scenario, encoding="utf-8-sig") as fh:
                 text = fh.read()
+        except FileNotFoundError:
+            raise CLIError(f"--scenario {args.scenario}: file not found") from None
         except OSError as exc:
             raise CLIError(f"--scenario {args.scenario}: cannot read ({exc.strerror})") from None
-        spec = Scenario.from_spec(text).to_spec()  # validates on its own first
-        raw = json.loads(text)
+        except UnicodeDecodeError:
+            raise CLIError(f"--scenario {args.scenario}: not a UTF-8 text file (a JSON object "
+                           "{name: value} expected)") from None
+        raw = parse_spec(text)
+        from_file = Scenario.from_spec(raw)  # validates on its own first
         if "preset" in raw:
             values = dict(PRESETS[_preset_key(raw["preset"])])
-        values.update(spec)
+        # every key present overrides the preset, also one equal to the default
+        values.update({k: getattr(from_file, k) for k in raw if k != "preset"})
     if getattr(args, "psd_file", None):
+        shape = getattr(args, "psd_shape", None)
+        if shape not in (None, "table"):
+            raise CLIError(f"--psd-file {args.psd_file} and --psd {shape} conflict: a PSD "
+                           "file is a tabulated spectrum (--psd table, or leave --psd out)")
+        if not os.path.isfile(args.psd_file):
+            what = "is a directory, not a file" if os.path.isdir(args.psd_file) else "file not found"
+            raise CLIError(f"--psd-file {args.psd_file}: {what}")
         try:
-            table = spectra.load_psd_csv(args.psd_file, sided="one")  # validates the file
+            table = spectra.load_psd_csv(pathlib.Path(args.psd_file), sided="one")
         except OSError as exc:
             raise CLIError(f"--psd-file {args.psd_file}: cannot read ({exc.strerror})") from None
+        except UnicodeDecodeError:
+            raise CLIError(f"--psd-file {args.psd_file}: not a UTF-8 text file (CSV of f [Hz], "
+                           "PSD [µrad²/Hz] expected)") from None
         except ValueError as exc:
-            raise CLIError(f"--psd-file {args.psd_file}: {exc}") from None
+            msg = str(exc)
+            prefix = f"{args.psd_file}: "
+            raise CLIError(f"--psd-file {args.psd_file}: "
+                           f"{msg[len(prefix):] if msg.startswith(prefix) else msg}") from None
         values["psd_shape"] = "table"
         # the table keeps the file's values; the scenario's `sided` says how to read them
         values["psd_table"] = [[float(f), float(p)] for f, p in zip(table.f, table.psd_table)]
+    given = {}
     for name in parameter_names():
         v = getattr(args, name, None)
         if v is not None:
-            values[name] = v
-    return Scenario(**values)
+            given[name] = v
+            values[name] = None if v is EMPTY else v
+    sc = Scenario(**values)
+    unused = not_applicable(sc)
+    for name, v in given.items():
+        if name in unused:
+            p = Scenario.param[name]
+            unit = getattr(p, "unit", "")
+            shown = f"{v:g} {unit}".rstrip() if isinstance(v, float) else repr(v)
+            raise CLIError(f"{p.cli} = {shown} does not apply: {unused[name]}")
+    return sc
 
 
 def _jsonable(x):

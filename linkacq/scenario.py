@@ -24,6 +24,8 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "describe_parameter",
+    "not_applicable",
+    "parse_spec",
     "preset",
 ]
 
@@ -39,6 +41,19 @@ def _fmt(x: Any) -> str:
     if isinstance(x, float):
         return f"{x:.6g}"
     return repr(x) if isinstance(x, str) else str(x)
+
+
+def _short(x: Any, limit: int = 60) -> str:
+    """``repr(x)`` for a message, cut to ``limit`` characters (a pasted value can be huge or
+    nested too deeply to print)."""
+    if isinstance(x, (list, tuple, dict)):
+        text = f"a {type(x).__name__} of {len(x)} item(s)" if len(x) else repr(x)
+    else:
+        try:
+            text = repr(x)
+        except (RecursionError, ValueError):
+            text = f"a {type(x).__name__}"
+    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
 def _range_text(bounds, inclusive, unit: str) -> str:
@@ -76,7 +91,7 @@ class Quantity(param.Number):
         if val is None and allow_None:
             return
         if isinstance(val, bool) or not isinstance(val, (int, float)):
-            raise ScenarioError(f"{_name(self)} = {val!r} is not a number ({self.unit or 'dimensionless'})")
+            raise ScenarioError(f"{_name(self)} = {_short(val)} is not a number ({self.unit or 'dimensionless'})")
         if not math.isfinite(val):
             raise ScenarioError(f"{_name(self)} = {val} {self.unit}: must be a finite number")
 
@@ -109,7 +124,7 @@ class Count(param.Integer):
         if val is None and allow_None:
             return
         if isinstance(val, bool) or not isinstance(val, int):
-            raise ScenarioError(f"{_name(self)} = {val!r} is not an integer")
+            raise ScenarioError(f"{_name(self)} = {_short(val)} is not an integer")
 
     def _validate_bounds(self, val, bounds, inclusive_bounds):
         if bounds is None or val is None:
@@ -133,10 +148,29 @@ class Choice(param.Selector):
         self.cli = cli
 
     def _validate(self, val):
-        if val not in self.objects:
+        # exact type: True == 1 and 1.0 == 1 would otherwise pass as the choice 1
+        if not any(type(val) is type(o) and val == o for o in self.objects):
             raise ScenarioError(
-                f"{_name(self)} = {val!r} is not allowed: choose one of "
+                f"{_name(self)} = {_short(val)} is not allowed: choose one of "
                 + ", ".join(repr(o) for o in self.objects))
+
+
+class Table(param.List):
+    """A list of [f, PSD] pairs of real numbers (or None), refused with a readable message."""
+
+    def _validate(self, val):
+        if val is None and self.allow_None:
+            return
+        rule = "must be a list of [f Hz, PSD µrad²/Hz] pairs of numbers"
+        if not isinstance(val, (list, tuple)):
+            raise ScenarioError(f"{self.name} = {_short(val)} is not a list: {rule}")
+        for i, row in enumerate(val):
+            if not (isinstance(row, (list, tuple)) and len(row) == 2):
+                raise ScenarioError(f"{self.name}[{i}] = {_short(row)} is not a pair: {rule}")
+            for x in row:
+                if isinstance(x, bool) or not isinstance(x, (int, float)):
+                    raise ScenarioError(f"{self.name}[{i}] = {_short(row)} holds "
+                                        f"{_short(x)}, not a number: {rule}")
 
 
 def _name(p) -> str:
@@ -237,9 +271,9 @@ class Scenario(param.Parameterized):
     f_high = Quantity(1.0, bounds=(1e-9, 1e9), unit="Hz", symbol="f_high", cli="--f-high",
                       log_scale=True, label="Upper corner f_high",
                       doc="Power law: zero above f_high.")
-    psd_table = param.List(default=None, allow_None=True, label="Tabulated PSD",
-                           doc="[[f, PSD], ...] in Hz and µrad²/Hz (sidedness per `sided`), "
-                               "log–log interpolated (psd_shape = 'table').")
+    psd_table = Table(default=None, allow_None=True, label="Tabulated PSD",
+                      doc="[[f, PSD], ...] in Hz and µrad²/Hz (sidedness per `sided`), "
+                          "log–log interpolated (psd_shape = 'table').")
     dof = Choice(objects=[1, 2], default=1, cli="--dof", label="Jitter degrees of freedom",
                  doc="1: radial jitter only; 2: independent radial and tangential jitter with the "
                      "same spectrum.")
@@ -269,7 +303,7 @@ class Scenario(param.Parameterized):
                              doc="Required failure probability (default 0.27 % = 3σ).")
 
     def __init__(self, **params):
-        unknown = sorted(set(params) - set(self.param))
+        unknown = sorted(set(params) - set(parameter_names()))
         if unknown:
             raise ScenarioError(
                 f"unknown scenario parameter(s): {', '.join(unknown)}; known: "
@@ -396,14 +430,7 @@ class Scenario(param.Parameterized):
 
         A key ``"preset"`` starts from that preset; the other keys override it.
         """
-        if isinstance(spec, str):
-            try:
-                spec = json.loads(spec)
-            except json.JSONDecodeError as exc:
-                raise ScenarioError(f"scenario JSON is malformed: {exc}") from None
-        if not isinstance(spec, dict):
-            raise ScenarioError("a scenario spec must be a JSON object {name: value}")
-        spec = dict(spec)
+        spec = parse_spec(spec)
         base = {}
         if "preset" in spec:
             base = dict(PRESETS[_preset_key(spec.pop("preset"))])
@@ -418,6 +445,26 @@ class Scenario(param.Parameterized):
         values = {n: getattr(self, n) for n in parameter_names()}
         values.update(changes)
         return type(self)(**values)
+
+
+def parse_spec(spec: dict | str) -> dict:
+    """A scenario spec (dict or JSON text) as a new dict, or ScenarioError (malformed JSON,
+    nesting too deep to parse, not an object, a ``preset`` that is not a name)."""
+    if isinstance(spec, str):
+        try:
+            spec = json.loads(spec)
+        except json.JSONDecodeError as exc:
+            raise ScenarioError(f"scenario JSON is malformed: {exc}") from None
+        except RecursionError:
+            raise ScenarioError("scenario JSON is nested too deeply: expected an object "
+                                "{name: value} of numbers, strings and [f, PSD] pairs") from None
+    if not isinstance(spec, dict):
+        raise ScenarioError("a scenario spec must be a JSON object {name: value}")
+    spec = dict(spec)
+    if "preset" in spec and not isinstance(spec["preset"], str):
+        raise ScenarioError(f"preset = {_short(spec['preset'])} is not a name: choose one of "
+                            + ", ".join(PRESETS))
+    return spec
 
 
 def _coerce(p, v):
@@ -471,11 +518,41 @@ PRESETS: dict[str, dict] = {
 }
 
 
+#: The spectrum parameters, and which of them each ``psd_shape`` uses (the others do not
+#: apply to it); ``lsd`` and ``rms`` also depend on ``level_kind`` (:func:`not_applicable`).
+SPECTRUM_PARAMETERS = ("level_kind", "lsd", "rms", "sided", "f_cut", "f_rolloff",
+                       "powerlaw_exponent", "f_low", "f_high", "psd_table")
+SHAPE_USES = {
+    "blwgn": {"level_kind", "lsd", "rms", "sided", "f_cut"},
+    "lorentz": {"level_kind", "lsd", "rms", "sided", "f_rolloff"},
+    "powerlaw": {"level_kind", "lsd", "rms", "sided", "powerlaw_exponent", "f_low", "f_high"},
+    "table": {"level_kind", "rms", "sided", "psd_table"},
+    "none": set(),
+}
+
+
+def not_applicable(scenario) -> dict[str, str]:
+    """Spectrum parameters that the scenario's ``psd_shape`` and ``level_kind`` do not use,
+    each with the reason (for the CLI to refuse a flag that would be silently ignored)."""
+    out = {}
+    shape, level = scenario.psd_shape, scenario.level_kind
+    for name in SPECTRUM_PARAMETERS:
+        if name not in SHAPE_USES[shape]:
+            users = [k for k, used in SHAPE_USES.items() if name in used]
+            out[name] = (f"psd_shape = {shape!r} does not use it (used by "
+                         f"{', '.join(repr(u) for u in users)})")
+        elif name == "rms" and level != "rms":
+            out[name] = "the level is set by lsd (level_kind = 'lsd'); level_kind = 'rms' uses it"
+        elif name == "lsd" and level != "lsd":
+            out[name] = "the level is set by rms (level_kind = 'rms'); level_kind = 'lsd' uses it"
+    return out
+
+
 def _preset_key(name: str) -> str:
     for key in PRESETS:
         if key.lower() == str(name).lower():
             return key
-    raise ScenarioError(f"preset = {name!r} is unknown: choose one of {', '.join(PRESETS)}")
+    raise ScenarioError(f"preset = {_short(name)} is unknown: choose one of {', '.join(PRESETS)}")
 
 
 def preset(name: str, **overrides) -> Scenario:

@@ -944,7 +944,8 @@ def load_psd_csv(path_or_text: Any, sided: str = "one") -> TabulatedSpectrum:
     ----------
     path_or_text : str, os.PathLike or file-like
         A path to a file, an open text file, or the CSV text itself (a ``str`` that is not an
-        existing file and contains a line break or a comma is taken as text).
+        existing file and contains a line break is taken as text; any other is a missing
+        file, even with a comma in it).
     sided : {"one", "two"}, optional
         Sidedness of the PSD column; default ``"one"``.
 
@@ -973,7 +974,7 @@ def load_psd_csv(path_or_text: Any, sided: str = "one") -> TabulatedSpectrum:
             source = path_or_text
             with open(source, encoding="utf-8-sig") as fh:
                 text = fh.read()
-        elif "\n" in path_or_text or "," in path_or_text:
+        elif "\n" in path_or_text:  # a table needs >= 2 rows: text always has a line break
             text, source = path_or_text, "<text>"
         else:
             raise FileNotFoundError(f"PSD file {path_or_text!r} does not exist")

@@ -1,0 +1,125 @@
+"""Mistaken and hostile CLI input (issue 12, parts 6 and 7): every case either gives the right
+number or one clear line on stderr ('linkacq: error: ...', exit status 2), never a traceback,
+a RuntimeWarning or a silently ignored value.  All commands run as real subprocesses, started
+concurrently once per module."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from linkacq import analytic as A
+
+FILES = {
+    "rd135.json": '{"detection_radius": 135}',
+    "dof_bool.json": '{"dof": true}',
+    "table_str.json": '{"psd_shape": "table", "psd_table": "abc"}',
+    "table_bool.json": '{"psd_shape": "table", "psd_table": [[1, true], [2, 3]]}',
+    "deep.json": "[" * 100_000 + "]" * 100_000,
+    "deep_table.json": '{"psd_shape": "table", "psd_table": ' + "[" * 5000 + "]" * 5000 + "}",
+    "big.csv": "0.01, 1e308\n1, 1e308\n",
+    "tiny_f.csv": "1e-300, 1\n2e-300, 1\n",
+    "ok.csv": "0.0, 100.0\n0.05, 100.0\n",
+}
+BINARY = bytes(range(128, 256)) * 4
+
+# (name, argv, substrings the one error line must contain)
+ERRORS = [
+    ("dof_bool", ["scales", "--scenario", "{dof_bool.json}"], ["dof", "True", "1, 2"]),
+    ("table_str", ["scales", "--scenario", "{table_str.json}"], ["psd_table", "'abc'", "not a list"]),
+    ("table_bool", ["scales", "--scenario", "{table_bool.json}"], ["psd_table[0]", "True", "not a number"]),
+    ("binary", ["scales", "--scenario", "{binary.json}"], ["--scenario", "not a UTF-8 text file"]),
+    ("deep", ["scales", "--scenario", "{deep.json}"], ["nested too deeply"]),
+    ("deep_table", ["scales", "--scenario", "{deep_table.json}"], ["nested too deeply"]),
+    ("big_psd", ["scales", "--psd-file", "{big.csv}"], ["psd[0] = 1e+308", "overflows"]),
+    ("tiny_f", ["scales", "--psd-file", "{tiny_f.csv}"], ["f[0] = 1e-300 Hz", "[1e-09, 1e+09] Hz"]),
+    ("missing_comma", ["scales", "--psd-file", "{missing,with,commas.csv}"], ["file not found"]),
+    ("psd_conflict", ["scales", "--psd-file", "{ok.csv}", "--psd", "blwgn"],
+     ["--psd-file", "--psd blwgn", "conflict"]),
+    ("fcut_lorentz", ["scales", "--psd", "lorentz", "--f-cut", "1"],
+     ["--f-cut = 1 Hz does not apply", "'lorentz'"]),
+    ("fcut_preset", ["analytic", "--preset", "M2", "--f-cut", "3"], ["--f-cut", "'lorentz'"]),
+    ("rms_lsd", ["scales", "--rms", "3"], ["--rms = 3 µrad does not apply", "level_kind"]),
+    ("lsd_rms", ["scales", "--level", "rms", "--lsd", "3"], ["--lsd", "does not apply", "level_kind"]),
+    ("lsd_none", ["tolerance", "--psd", "none", "--lsd", "3"], ["--lsd", "'none'"]),
+    ("empty_rd", ["analytic", "--rd", "", "--sigma", "10"], ["--rd = '' is empty", "µrad", ">= 0.001"]),
+    ("text_rd", ["analytic", "--rd", "abc", "--sigma", "10"], ["--rd = 'abc' is not a number", "µrad"]),
+    ("empty_preset", ["scales", "--preset", ""], ["--preset", "empty"]),
+    ("empty_scenario", ["scales", "--scenario", ""], ["--scenario", "empty"]),
+]
+GOOD = [
+    ("m2_file", ["scales", "--preset", "M2", "--scenario", "{rd135.json}", "--json"]),
+    ("far", ["analytic", "--rd", "135", "--dt", "203", "--sigma", "1e4,1e5,1e6", "--json"]),
+    ("tol_none", ["tolerance", "--rd", "135", "--dt", "203", "--target", "0.5", "--json"]),
+    ("tol_none_text", ["tolerance", "--rd", "135", "--dt", "203", "--target", "0.5"]),
+    ("waist_empty", ["scales", "--preset", "M1", "--waist", "", "--json"]),
+]
+
+
+def _argv(args, tmp):
+    return [str(tmp / a[1:-1]) if a.startswith("{") else a for a in args]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("inputs")
+    for name, text in FILES.items():
+        (tmp / name).write_text(text, encoding="utf-8")
+    (tmp / "binary.json").write_bytes(BINARY)
+    procs = {name: subprocess.Popen([sys.executable, "-W", "error::RuntimeWarning", "-m",
+                                     "linkacq", *_argv(args, tmp)],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for name, args, *_ in ERRORS + GOOD}
+    done = {}
+    for name, p in procs.items():
+        out, err = p.communicate(timeout=300)
+        done[name] = subprocess.CompletedProcess(name, p.returncode, out, err)
+    return done
+
+
+@pytest.mark.parametrize("name, args, needles", ERRORS, ids=[e[0] for e in ERRORS])
+def test_bad_input_is_one_clear_line(runs, name, args, needles):
+    proc = runs[name]
+    assert proc.returncode == 2, (proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("linkacq: error:"), proc.stderr
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    for internal in ("_float_or_none", "parse(", "ValueError", "numpy", "param."):
+        assert internal not in lines[0]
+
+
+def _json(runs, name):
+    proc = runs[name]
+    assert proc.returncode == 0 and "Warning" not in proc.stderr, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_file_value_equal_to_the_default_overrides_the_preset(runs):
+    # issue 12 b: {"detection_radius": 135} (the default) over --preset M2 (R_d = 25)
+    assert _json(runs, "m2_file")["detection_radius"] == 135.0
+
+
+def test_analytic_far_tracks_reach_the_sigma_to_infinity_limit(runs):
+    # issue 12 a: 0.263, 0.657, 0.958 before; the limit is exp(−2·135/203) = 0.2645
+    out = _json(runs, "far")
+    limit = math.exp(-2 * 135 / 203)
+    assert all(p < limit for p in out["p_fail"])
+    assert out["p_fail"] == pytest.approx([limit] * 3, rel=6e-3)
+    assert out["p_fail"][2] == pytest.approx(limit, rel=1e-4)
+    assert out["p_fail"] == pytest.approx([A.p_fail(s, 135, 203) for s in (1e4, 1e5, 1e6)], rel=1e-12)
+
+
+def test_tolerance_says_no_sigma_reaches_the_target(runs):
+    out = _json(runs, "tol_none")
+    assert out["tolerable_sigma"] is None and out["tolerable_sigma_over_rd"] is None
+    assert "no σ reaches the target" in runs["tol_none_text"].stdout
+
+
+def test_empty_optional_value_takes_its_documented_meaning(runs):
+    assert _json(runs, "waist_empty")["detection_radius"] == 135.0
