@@ -33,6 +33,12 @@ __all__ = [
 SCAN_COVERAGE = 1.0 - 1e-6
 
 
+#: Largest exponent 2R_d²/w² of the intensity at R_d: beyond it E_crit (∝ exp(−2R_d²/w²))
+#: leaves double precision's normal range (exp(−600) ≈ 3e-261 still leaves room for the
+#: prefactors w/γ).
+_MAX_EXPONENT = 600.0
+
+
 class ScenarioError(ValueError):
     """A parameter value, or a combination of values, that linkacq refuses."""
 
@@ -47,7 +53,9 @@ def _short(x: Any, limit: int = 60) -> str:
     """``repr(x)`` for a message, cut to ``limit`` characters (a pasted value can be huge or
     nested too deeply to print)."""
     if isinstance(x, (list, tuple, dict)):
-        text = f"a {type(x).__name__} of {len(x)} item(s)" if len(x) else repr(x)
+        items = x.values() if isinstance(x, dict) else x
+        flat = len(x) <= 8 and not any(isinstance(e, (list, tuple, dict)) for e in items)
+        text = repr(x) if flat else f"a {type(x).__name__} of {len(x)} item(s)"
     else:
         try:
             text = repr(x)
@@ -400,6 +408,22 @@ class Scenario(param.Parameterized):
                 raise ScenarioError(f"psd_table: {exc}") from None
         if self.level_kind == "rms" and self.psd_shape not in ("none",):
             pass  # any shape can be scaled; a zero-power shape is refused by the spectrum itself
+        ratio = self.detection_radius / self.waist
+        if 2.0 * ratio * ratio > _MAX_EXPONENT:
+            raise ScenarioError(
+                f"beam_waist (w) = {_fmt(self.waist)} µrad is too small for R_d = "
+                f"{_fmt(self.detection_radius)} µrad: the intensity at R_d, exp(−2R_d²/w²), "
+                f"underflows; allowed w >= R_d/{math.sqrt(_MAX_EXPONENT / 2.0):.4g} = "
+                f"{_fmt(self.detection_radius / math.sqrt(_MAX_EXPONENT / 2.0))} µrad")
+        from .scan import Spiral  # local import, as analytic below
+
+        t_end = Spiral.from_scenario(self).t_end
+        if self.integration_time > t_end:
+            raise ScenarioError(
+                f"integration_time (T_int) = {_fmt(self.integration_time)} s is longer than the "
+                f"whole scan (t_end = {_fmt(t_end)} s to R_max = {_fmt(self.r_max)} µrad at "
+                f"γ = {_fmt(self.scan_speed)} µrad/s): no integration window would end inside "
+                f"the scan; allowed T_int <= {_fmt(t_end)} s")
         if self.detection_mode == "fixed_ecrit":
             from . import analytic  # local import: analytic imports nothing from here at import time
 

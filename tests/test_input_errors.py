@@ -50,6 +50,13 @@ ERRORS = [
     ("text_rd", ["analytic", "--rd", "abc", "--sigma", "10"], ["--rd = 'abc' is not a number", "µrad"]),
     ("empty_preset", ["scales", "--preset", ""], ["--preset", "empty"]),
     ("empty_scenario", ["scales", "--scenario", ""], ["--scenario", "empty"]),
+    # issue 12 c: a window longer than the whole scan (NLPM/LIM gave P = 1, analytic unchanged)
+    ("t_int_mc", ["mc", "--t-int", "1e5", "--trials", "50"],
+     ["integration_time (T_int) = 100000 s", "longer than the whole scan", "T_int <= 4818.51 s"]),
+    ("t_int_analytic", ["analytic", "--t-int", "1e5"], ["T_int", "longer than the whole scan"]),
+    # ZeroDivisionError in the NLPM reach before
+    ("waist", ["mc", "--waist", "1e-3", "--trials", "50"],
+     ["beam_waist (w) = 0.001 µrad", "underflows", "allowed w >= R_d/17.32 = 7.79423 µrad"]),
 ]
 GOOD = [
     ("m2_file", ["scales", "--preset", "M2", "--scenario", "{rd135.json}", "--json"]),

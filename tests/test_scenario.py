@@ -99,3 +99,55 @@ def test_seed_lsd_convention_two_sided():
     s = Scenario(psd_shape="blwgn", lsd=300.0, f_cut=0.4, sided="two")
     assert s.jitter_rms() == pytest.approx(math.sqrt(2 * 300**2 * 0.4))
     assert s.jitter_rms() == pytest.approx(270, rel=0.01)
+
+
+def test_window_longer_than_the_whole_scan_is_refused_one_longer_than_the_passage_is_not():
+    # t_end of the M1 spiral to R_max = σ_uc sqrt(2 ln 1e6): about π R_max²/(γ D_t)
+    r_max = 872.0 * math.sqrt(2 * math.log(1e6))
+    t_end = math.pi * r_max**2 / (67.5 * 203.0)
+    with pytest.raises(ScenarioError, match=r"integration_time \(T_int\) = 100000 s is longer "
+                                            r"than the whole scan"):
+        Scenario(integration_time=1e5)
+    with pytest.raises(ScenarioError, match="longer than the whole scan"):
+        Scenario(integration_time=1.001 * t_end)
+    sc = Scenario(integration_time=0.99 * t_end)  # longer than the passage (4 s): J = 1
+    from linkacq import analytic
+    assert analytic.n_windows_in_passage(sc.detection_radius, sc.scan_speed,
+                                         sc.integration_time) == 2
+
+
+def test_waist_whose_intensity_at_rd_underflows_is_refused():
+    with pytest.raises(ScenarioError, match=r"beam_waist \(w\) = 0.001 µrad is too small"):
+        Scenario(beam_waist=1e-3)
+    Scenario(beam_waist=135.0 / 17.3)
+    with pytest.raises(ScenarioError, match="too small"):
+        Scenario(beam_waist=135.0 / 17.4)
+
+
+@pytest.mark.parametrize("spec, needle", [
+    ('{"dof": true}', "dof = True is not allowed"),
+    ('{"dof": 1.0}', "dof = 1.0 is not allowed"),
+    ('{"model": 1}', "model = 1 is not allowed"),
+    ('{"psd_table": "abc"}', "psd_table = 'abc' is not a list"),
+    ('{"psd_shape": "table", "psd_table": [[1, false], [2, 3]]}', "not a number"),
+    ('{"psd_shape": "table", "psd_table": [[1, 2, 3]]}', "is not a pair"),
+    ("[" * 50_000 + "]" * 50_000, "nested too deeply"),
+    ('{"preset": ["M1"]}', "preset = ['M1'] is not a name"),
+    ('{"name": "x"}', "unknown scenario parameter(s): name"),
+])
+def test_wrong_json_types_are_scenario_errors(spec, needle):
+    with pytest.raises(ScenarioError) as info:
+        Scenario.from_spec(spec)
+    assert needle in str(info.value)
+
+
+def test_not_applicable_names_the_spectrum_and_level():
+    from linkacq.scenario import not_applicable, preset
+
+    m2 = not_applicable(preset("M2"))  # Lorentzian, level by the LSD
+    assert "f_cut" in m2 and "'lorentz'" in m2["f_cut"]
+    assert "rms" in m2 and "level_kind" in m2["rms"]
+    assert "lsd" not in m2 and "f_rolloff" not in m2
+    fig2 = not_applicable(preset("fig2"))  # BLWGN, level by the RMS
+    assert "lsd" in fig2 and "rms" not in fig2 and "f_cut" not in fig2
+    assert set(not_applicable(Scenario(psd_shape="none"))) >= {"lsd", "rms", "f_cut", "sided"}
