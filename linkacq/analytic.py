@@ -486,8 +486,17 @@ def auto_tracks(sigma, detection_radius, pitch, tol=TRACK_TOL, max_tracks=MAX_TR
 _RHO_MAX = 0.9
 #: Most explicit tracks the automatic count uses where the Poisson form does not apply yet.
 EXPLICIT_MAX_TRACKS = 4000
+#: Most (distinct window radius × explicit track) pairs per σ, above MAX_TRACKS tracks.
+_EXPLICIT_BUDGET = 400_000
 #: Below this an explicitly summed P_fail is 0 to double precision whatever the omitted tracks.
 _P_UNDERFLOW = 1e-300
+
+
+def _explicit_cap(radii) -> int:
+    """Most explicit tracks for these window radii: :data:`EXPLICIT_MAX_TRACKS`, fewer (down
+    to :data:`MAX_TRACKS`) where many distinct radii would make the product costly."""
+    cap = max(MAX_TRACKS, min(EXPLICIT_MAX_TRACKS, _EXPLICIT_BUDGET // np.unique(radii).size))
+    return int(cap - cap % 2)
 
 
 def _poisson_bound(sigma, radius, pitch):
@@ -587,7 +596,7 @@ def track_sum(sigma, detection_radius, pitch, tol=TRACK_TOL):
     if radii.size == 0:
         return 0, "explicit"
     far = _far_rows(sig, radii, float(pitch), tol)
-    n = auto_tracks(sig[~far], radii, pitch, tol, EXPLICIT_MAX_TRACKS) if (~far).any() else 0
+    n = auto_tracks(sig[~far], radii, pitch, tol, _explicit_cap(radii)) if (~far).any() else 0
     form = "poisson" if far.all() else ("explicit+poisson" if far.any() else "explicit")
     return int(n), form
 
@@ -622,7 +631,7 @@ def _feature_points(radii, pitch, k):
     the small-σ integrand peaks.
     """
     half = 0.5 * pitch
-    r = np.asarray(radii, dtype=float)[:, None]
+    r = np.unique(np.asarray(radii, dtype=float))[:, None]  # paired windows: each radius once
     kd = (k * pitch)[None, :]
     edges = np.concatenate([(kd - r).ravel(), (kd + r).ravel()])
     edges = edges[(edges > 0.0) & (edges < half)]
@@ -684,8 +693,13 @@ def _integrand(x, sigma, radii, pitch, k):
     half = 0.5 * pitch
     # windows come in pairs of equal radius: each distinct radius once, to its multiplicity
     uniq, mult = np.unique(np.asarray(radii, dtype=float), return_counts=True)
-    for r, m in zip(uniq, mult):
+    k = np.asarray(k)[np.argsort(np.abs(np.asarray(k) - 0.25), kind="stable")]  # nearest first
+    done = 0
+    for r, m in zip(uniq[::-1], mult[::-1]):  # largest radius first
         for kk in k:
+            done += 1
+            if done % 64 == 0 and not p.any():
+                return p  # every node is already 0: no further factor can change it
             kd = kk * pitch
             d_min = 0.0 if kk == 0 else (kd - half if kk > 0 else -kd)
             start = int(np.searchsorted(sigma, (d_min - r) / (_SQRT2 * _SKIP_Z), side="right"))
@@ -832,7 +846,9 @@ def _p_fail_all_tracks(sigma, radii, pitch, tol):
     near = ~far
     if near.any():
         s = sigma[near]
-        n = auto_tracks(s, radii, pitch, tol, max_tracks=EXPLICIT_MAX_TRACKS)
+        # work ∝ distinct radii × tracks: many windows get fewer explicit tracks (their P is
+        # then an upper bound, accepted below only where it is 0 to double precision)
+        n = auto_tracks(s, radii, pitch, tol, max_tracks=_explicit_cap(radii))
         p = _p_fail_radii(s, radii, pitch, n)
         pos = s > 0.0
         if pos.any():
@@ -842,8 +858,8 @@ def _p_fail_all_tracks(sigma, radii, pitch, tol):
                 raise ValueError(
                     f"sigma = {float(bad[0]):g} µrad: the analytic P_fail with R_d = "
                     f"{radii.max():g} µrad and D_t' = {pitch:g} µrad needs more than "
-                    f"{EXPLICIT_MAX_TRACKS} tracks to be accurate to {tol:g}: allowed a ratio "
-                    f"R_d/D_t' of a few hundred at most at this σ")
+                    f"{n} tracks per window to be accurate to {tol:g}: allowed a ratio "
+                    f"R_d/D_t' of a few hundred at most at this σ (fewer with many windows)")
         out[near] = p
     return np.clip(out, 0.0, 1.0)
 

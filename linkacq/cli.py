@@ -40,16 +40,19 @@ class _Parser(argparse.ArgumentParser):
         raise CLIError(f"{self.prog}: {message}")
 
 
-def int_arg(name: str, minimum: int = 0):
-    """An argparse type: an integer >= ``minimum``, refused with a message naming the flag."""
+def int_arg(name: str, minimum: int = 0, maximum: int | None = None):
+    """An argparse type: an integer >= ``minimum`` (and <= ``maximum``), refused with a message
+    naming the flag and the allowed range."""
+    allowed = f">= {minimum}" if maximum is None else f"{minimum}–{maximum}"
 
     def parse(text):
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} = {text!r} is not an integer") from None
-        if v < minimum:
-            raise argparse.ArgumentTypeError(f"{name} = {v} is out of range: must be >= {minimum}")
+            raise argparse.ArgumentTypeError(f"{name} = {text!r} is not an integer: allowed "
+                                             f"{allowed}") from None
+        if v < minimum or (maximum is not None and v > maximum):
+            raise argparse.ArgumentTypeError(f"{name} = {v} is out of range: must be {allowed}")
         return v
 
     return parse

@@ -238,7 +238,10 @@ def _run(args) -> int:
 def register(subparsers) -> None:
     p = subparsers.add_parser("serve", help="serve the interactive dashboard (Panel)",
                               description=__doc__.split("\n\n")[0])
-    p.add_argument("--port", type=int, default=5006, help="port (default 5006)")
+    from ..cli import int_arg
+
+    p.add_argument("--port", type=int_arg("--port", 1, 65535), default=5006,
+                   help="TCP port, 1–65535 (default 5006)")
     p.add_argument("--address", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--allow-websocket-origin", action="append", metavar="HOST[:PORT]",
                    help="allowed websocket origin (repeatable); default ADDRESS:PORT; also "
