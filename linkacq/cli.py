@@ -111,7 +111,8 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence
             g.add_argument(flag, dest=name, type=kind, choices=p.objects, default=None,
                            help=f"{doc} (default {p.default})")
         elif isinstance(p, Count):
-            g.add_argument(flag, dest=name, type=int_arg(flag, p.bounds[0] if p.bounds else 0),
+            lo, hi = p.bounds if p.bounds else (0, None)
+            g.add_argument(flag, dest=name, type=int_arg(flag, lo, hi),
                            default=None, help=f"{doc} (default {p.default})")
         elif isinstance(p, Quantity):
             g.add_argument(flag, dest=name, type=_quantity_arg(flag, p), default=None,

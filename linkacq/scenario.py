@@ -101,7 +101,8 @@ class Quantity(param.Number):
         if isinstance(val, bool) or not isinstance(val, (int, float)):
             raise ScenarioError(f"{_name(self)} = {_short(val)} is not a number ({self.unit or 'dimensionless'})")
         if not math.isfinite(val):
-            raise ScenarioError(f"{_name(self)} = {val} {self.unit}: must be a finite number")
+            u = f" {self.unit}" if self.unit else ""
+            raise ScenarioError(f"{_name(self)} = {val}{u}: must be a finite number")
 
     def _validate_bounds(self, val, bounds, inclusive_bounds):
         if bounds is None or val is None:
@@ -110,8 +111,9 @@ class Quantity(param.Number):
         lo_ok = lo is None or (val >= lo if inclusive_bounds[0] else val > lo)
         hi_ok = hi is None or (val <= hi if inclusive_bounds[1] else val < hi)
         if not (lo_ok and hi_ok):
+            u = f" {self.unit}" if self.unit else ""
             raise ScenarioError(
-                f"{_name(self)} = {_fmt(val)} {self.unit} is out of range: allowed "
+                f"{_name(self)} = {_fmt(val)}{u} is out of range: allowed "
                 f"{_range_text(bounds, inclusive_bounds, self.unit)}")
 
 
