@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from typing import Any
 
 import param
@@ -158,11 +159,19 @@ class Choice(param.Selector):
         self.cli = cli
 
     def _validate(self, val):
-        # exact type: True == 1 and 1.0 == 1 would otherwise pass as the choice 1
-        if not any(type(val) is type(o) and val == o for o in self.objects):
+        # same kind: True == 1 and 1.0 == 1 would otherwise pass as the choice 1
+        if not any(_same_choice(val, o) for o in self.objects):
             raise ScenarioError(
                 f"{_name(self)} = {_short(val)} is not allowed: choose one of "
                 + ", ".join(repr(o) for o in self.objects))
+
+
+def _same_choice(val, o) -> bool:
+    if isinstance(val, bool) or isinstance(o, bool):
+        return isinstance(val, bool) and isinstance(o, bool) and val == o
+    if isinstance(o, int):
+        return isinstance(val, numbers.Integral) and val == o
+    return type(val) is type(o) and val == o
 
 
 class Table(param.List):
