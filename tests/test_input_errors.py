@@ -54,6 +54,9 @@ ERRORS = [
     ("t_int_mc", ["mc", "--t-int", "1e5", "--trials", "50"],
      ["integration_time (T_int) = 100000 s", "longer than the whole scan", "T_int <= 4818.51 s"]),
     ("t_int_analytic", ["analytic", "--t-int", "1e5"], ["T_int", "longer than the whole scan"]),
+    ("figures_out", ["figures", "--out", ""], ["--out = '' is empty"]),
+    ("sweep_out", ["sweep", "--param", "rd", "--values", "100,200", "--out", ""],
+     ["--out = '' is empty"]),
     # part 7: the valid port range
     ("port", ["serve", "--port", "99999"], ["--port = 99999 is out of range", "1–65535"]),
     # ZeroDivisionError in the NLPM reach before

@@ -131,6 +131,8 @@ def _render(out_dir) -> str:
 def _run(args) -> int:
     from .. import figures
 
+    if not args.out.strip():
+        raise CLIError(f"--out = {args.out!r} is empty: give the output directory")
     spec = _executor_spec(args)
     flag = "--dask" if args.dask else "--executor"
     t0 = time.perf_counter()

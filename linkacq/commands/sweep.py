@@ -156,6 +156,8 @@ def _run(args) -> int:
         except ValueError as exc:
             raise CLIError(f"--param{suffix} {name}: {exc}") from None
     if args.out is not None:
+        if not args.out.strip():
+            raise CLIError(f"--out = {args.out!r} is empty: give the CSV file to write")
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(out_dir):
             raise CLIError(f"--out {args.out}: directory {out_dir} does not exist")
