@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from typing import Any
 
 import param
@@ -24,11 +25,19 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "describe_parameter",
+    "not_applicable",
+    "parse_spec",
     "preset",
 ]
 
 #: Fraction of the target distribution that the default scan extent holds (docs/conventions.md).
 SCAN_COVERAGE = 1.0 - 1e-6
+
+
+#: Largest exponent 2R_d²/w² of the intensity at R_d: beyond it E_crit (∝ exp(−2R_d²/w²))
+#: leaves double precision's normal range (exp(−600) ≈ 3e-261 still leaves room for the
+#: prefactors w/γ).
+_MAX_EXPONENT = 600.0
 
 
 class ScenarioError(ValueError):
@@ -39,6 +48,21 @@ def _fmt(x: Any) -> str:
     if isinstance(x, float):
         return f"{x:.6g}"
     return repr(x) if isinstance(x, str) else str(x)
+
+
+def _short(x: Any, limit: int = 60) -> str:
+    """``repr(x)`` for a message, cut to ``limit`` characters (a pasted value can be huge or
+    nested too deeply to print)."""
+    if isinstance(x, (list, tuple, dict)):
+        items = x.values() if isinstance(x, dict) else x
+        flat = len(x) <= 8 and not any(isinstance(e, (list, tuple, dict)) for e in items)
+        text = repr(x) if flat else f"a {type(x).__name__} of {len(x)} item(s)"
+    else:
+        try:
+            text = repr(x)
+        except (RecursionError, ValueError):
+            text = f"a {type(x).__name__}"
+    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
 def _range_text(bounds, inclusive, unit: str) -> str:
@@ -76,9 +100,10 @@ class Quantity(param.Number):
         if val is None and allow_None:
             return
         if isinstance(val, bool) or not isinstance(val, (int, float)):
-            raise ScenarioError(f"{_name(self)} = {val!r} is not a number ({self.unit or 'dimensionless'})")
+            raise ScenarioError(f"{_name(self)} = {_short(val)} is not a number ({self.unit or 'dimensionless'})")
         if not math.isfinite(val):
-            raise ScenarioError(f"{_name(self)} = {val} {self.unit}: must be a finite number")
+            u = f" {self.unit}" if self.unit else ""
+            raise ScenarioError(f"{_name(self)} = {val}{u}: must be a finite number")
 
     def _validate_bounds(self, val, bounds, inclusive_bounds):
         if bounds is None or val is None:
@@ -87,8 +112,9 @@ class Quantity(param.Number):
         lo_ok = lo is None or (val >= lo if inclusive_bounds[0] else val > lo)
         hi_ok = hi is None or (val <= hi if inclusive_bounds[1] else val < hi)
         if not (lo_ok and hi_ok):
+            u = f" {self.unit}" if self.unit else ""
             raise ScenarioError(
-                f"{_name(self)} = {_fmt(val)} {self.unit} is out of range: allowed "
+                f"{_name(self)} = {_fmt(val)}{u} is out of range: allowed "
                 f"{_range_text(bounds, inclusive_bounds, self.unit)}")
 
 
@@ -109,7 +135,7 @@ class Count(param.Integer):
         if val is None and allow_None:
             return
         if isinstance(val, bool) or not isinstance(val, int):
-            raise ScenarioError(f"{_name(self)} = {val!r} is not an integer")
+            raise ScenarioError(f"{_name(self)} = {_short(val)} is not an integer")
 
     def _validate_bounds(self, val, bounds, inclusive_bounds):
         if bounds is None or val is None:
@@ -133,10 +159,37 @@ class Choice(param.Selector):
         self.cli = cli
 
     def _validate(self, val):
-        if val not in self.objects:
+        # same kind: True == 1 and 1.0 == 1 would otherwise pass as the choice 1
+        if not any(_same_choice(val, o) for o in self.objects):
             raise ScenarioError(
-                f"{_name(self)} = {val!r} is not allowed: choose one of "
+                f"{_name(self)} = {_short(val)} is not allowed: choose one of "
                 + ", ".join(repr(o) for o in self.objects))
+
+
+def _same_choice(val, o) -> bool:
+    if isinstance(val, bool) or isinstance(o, bool):
+        return isinstance(val, bool) and isinstance(o, bool) and val == o
+    if isinstance(o, int):
+        return isinstance(val, numbers.Integral) and val == o
+    return type(val) is type(o) and val == o
+
+
+class Table(param.List):
+    """A list of [f, PSD] pairs of real numbers (or None), refused with a readable message."""
+
+    def _validate(self, val):
+        if val is None and self.allow_None:
+            return
+        rule = "must be a list of [f Hz, PSD µrad²/Hz] pairs of numbers"
+        if not isinstance(val, (list, tuple)):
+            raise ScenarioError(f"{self.name} = {_short(val)} is not a list: {rule}")
+        for i, row in enumerate(val):
+            if not (isinstance(row, (list, tuple)) and len(row) == 2):
+                raise ScenarioError(f"{self.name}[{i}] = {_short(row)} is not a pair: {rule}")
+            for x in row:
+                if isinstance(x, bool) or not isinstance(x, (int, float)):
+                    raise ScenarioError(f"{self.name}[{i}] = {_short(row)} holds "
+                                        f"{_short(x)}, not a number: {rule}")
 
 
 def _name(p) -> str:
@@ -237,9 +290,9 @@ class Scenario(param.Parameterized):
     f_high = Quantity(1.0, bounds=(1e-9, 1e9), unit="Hz", symbol="f_high", cli="--f-high",
                       log_scale=True, label="Upper corner f_high",
                       doc="Power law: zero above f_high.")
-    psd_table = param.List(default=None, allow_None=True, label="Tabulated PSD",
-                           doc="[[f, PSD], ...] in Hz and µrad²/Hz (sidedness per `sided`), "
-                               "log–log interpolated (psd_shape = 'table').")
+    psd_table = Table(default=None, allow_None=True, label="Tabulated PSD",
+                      doc="[[f, PSD], ...] in Hz and µrad²/Hz (sidedness per `sided`), "
+                          "log–log interpolated (psd_shape = 'table').")
     dof = Choice(objects=[1, 2], default=1, cli="--dof", label="Jitter degrees of freedom",
                  doc="1: radial jitter only; 2: independent radial and tangential jitter with the "
                      "same spectrum.")
@@ -269,7 +322,7 @@ class Scenario(param.Parameterized):
                              doc="Required failure probability (default 0.27 % = 3σ).")
 
     def __init__(self, **params):
-        unknown = sorted(set(params) - set(self.param))
+        unknown = sorted(set(params) - set(parameter_names()))
         if unknown:
             raise ScenarioError(
                 f"unknown scenario parameter(s): {', '.join(unknown)}; known: "
@@ -366,6 +419,22 @@ class Scenario(param.Parameterized):
                 raise ScenarioError(f"psd_table: {exc}") from None
         if self.level_kind == "rms" and self.psd_shape not in ("none",):
             pass  # any shape can be scaled; a zero-power shape is refused by the spectrum itself
+        ratio = self.detection_radius / self.waist
+        if 2.0 * ratio * ratio > _MAX_EXPONENT:
+            raise ScenarioError(
+                f"beam_waist (w) = {_fmt(self.waist)} µrad is too small for R_d = "
+                f"{_fmt(self.detection_radius)} µrad: the intensity at R_d, exp(−2R_d²/w²), "
+                f"underflows; allowed w >= R_d/{math.sqrt(_MAX_EXPONENT / 2.0):.4g} = "
+                f"{_fmt(self.detection_radius / math.sqrt(_MAX_EXPONENT / 2.0))} µrad")
+        from .scan import Spiral  # local import, as analytic below
+
+        t_end = Spiral.from_scenario(self).t_end
+        if self.integration_time > t_end:
+            raise ScenarioError(
+                f"integration_time (T_int) = {_fmt(self.integration_time)} s is longer than the "
+                f"whole scan (t_end = {_fmt(t_end)} s to R_max = {_fmt(self.r_max)} µrad at "
+                f"γ = {_fmt(self.scan_speed)} µrad/s): no integration window would end inside "
+                f"the scan; allowed T_int <= {_fmt(t_end)} s")
         if self.detection_mode == "fixed_ecrit":
             from . import analytic  # local import: analytic imports nothing from here at import time
 
@@ -396,14 +465,7 @@ class Scenario(param.Parameterized):
 
         A key ``"preset"`` starts from that preset; the other keys override it.
         """
-        if isinstance(spec, str):
-            try:
-                spec = json.loads(spec)
-            except json.JSONDecodeError as exc:
-                raise ScenarioError(f"scenario JSON is malformed: {exc}") from None
-        if not isinstance(spec, dict):
-            raise ScenarioError("a scenario spec must be a JSON object {name: value}")
-        spec = dict(spec)
+        spec = parse_spec(spec)
         base = {}
         if "preset" in spec:
             base = dict(PRESETS[_preset_key(spec.pop("preset"))])
@@ -418,6 +480,26 @@ class Scenario(param.Parameterized):
         values = {n: getattr(self, n) for n in parameter_names()}
         values.update(changes)
         return type(self)(**values)
+
+
+def parse_spec(spec: dict | str) -> dict:
+    """A scenario spec (dict or JSON text) as a new dict, or ScenarioError (malformed JSON,
+    nesting too deep to parse, not an object, a ``preset`` that is not a name)."""
+    if isinstance(spec, str):
+        try:
+            spec = json.loads(spec)
+        except json.JSONDecodeError as exc:
+            raise ScenarioError(f"scenario JSON is malformed: {exc}") from None
+        except RecursionError:
+            raise ScenarioError("scenario JSON is nested too deeply: expected an object "
+                                "{name: value} of numbers, strings and [f, PSD] pairs") from None
+    if not isinstance(spec, dict):
+        raise ScenarioError("a scenario spec must be a JSON object {name: value}")
+    spec = dict(spec)
+    if "preset" in spec and not isinstance(spec["preset"], str):
+        raise ScenarioError(f"preset = {_short(spec['preset'])} is not a name: choose one of "
+                            + ", ".join(PRESETS))
+    return spec
 
 
 def _coerce(p, v):
@@ -471,11 +553,41 @@ PRESETS: dict[str, dict] = {
 }
 
 
+#: The spectrum parameters, and which of them each ``psd_shape`` uses (the others do not
+#: apply to it); ``lsd`` and ``rms`` also depend on ``level_kind`` (:func:`not_applicable`).
+SPECTRUM_PARAMETERS = ("level_kind", "lsd", "rms", "sided", "f_cut", "f_rolloff",
+                       "powerlaw_exponent", "f_low", "f_high", "psd_table")
+SHAPE_USES = {
+    "blwgn": {"level_kind", "lsd", "rms", "sided", "f_cut"},
+    "lorentz": {"level_kind", "lsd", "rms", "sided", "f_rolloff"},
+    "powerlaw": {"level_kind", "lsd", "rms", "sided", "powerlaw_exponent", "f_low", "f_high"},
+    "table": {"level_kind", "rms", "sided", "psd_table"},
+    "none": set(),
+}
+
+
+def not_applicable(scenario) -> dict[str, str]:
+    """Spectrum parameters that the scenario's ``psd_shape`` and ``level_kind`` do not use,
+    each with the reason (for the CLI to refuse a flag that would be silently ignored)."""
+    out = {}
+    shape, level = scenario.psd_shape, scenario.level_kind
+    for name in SPECTRUM_PARAMETERS:
+        if name not in SHAPE_USES[shape]:
+            users = [k for k, used in SHAPE_USES.items() if name in used]
+            out[name] = (f"psd_shape = {shape!r} does not use it (used by "
+                         f"{', '.join(repr(u) for u in users)})")
+        elif name == "rms" and level != "rms":
+            out[name] = "the level is set by lsd (level_kind = 'lsd'); level_kind = 'rms' uses it"
+        elif name == "lsd" and level != "lsd":
+            out[name] = "the level is set by rms (level_kind = 'rms'); level_kind = 'lsd' uses it"
+    return out
+
+
 def _preset_key(name: str) -> str:
     for key in PRESETS:
         if key.lower() == str(name).lower():
             return key
-    raise ScenarioError(f"preset = {name!r} is unknown: choose one of {', '.join(PRESETS)}")
+    raise ScenarioError(f"preset = {_short(name)} is unknown: choose one of {', '.join(PRESETS)}")
 
 
 def preset(name: str, **overrides) -> Scenario:
