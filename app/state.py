@@ -41,44 +41,114 @@ class AppState:
     errors: list[str] = field(default_factory=list)
 
 
+#: What a share link may make the server parse (every query string is untrusted input): the
+#: text of one scalar field [characters] (a float's repr has at most 24), the JSON text of
+#: ``psd_table`` [characters] and its rows, and the messages listed in the notice.
+MAX_FIELD_CHARS = 100
+MAX_TABLE_CHARS = 200_000
+MAX_TABLE_ROWS = 5_000
+MAX_MESSAGES = 20
+MAX_UNKNOWN_LISTED = 5
+#: Characters of a bad value (or key) quoted back in a message, and of one message.
+SHOW_CHARS = 40
+MAX_MESSAGE_CHARS = 400
+
+
 def _one(v):
     """session_args give lists of bytes; location.query_params give str / parsed values."""
     if isinstance(v, (list, tuple)):
         v = v[-1] if v else ""
-    if isinstance(v, bytes):
-        v = v.decode("utf-8", "replace")
+    if isinstance(v, (bytes, bytearray)):
+        v = bytes(v[: MAX_TABLE_CHARS * 4 + 1]).decode("utf-8", "replace")
     return v
+
+
+def _show(v) -> str:
+    """A bad value (or key) quoted in a message: repr, cut to SHOW_CHARS, never raising."""
+    if isinstance(v, str):
+        r = repr(v[: SHOW_CHARS + 1])
+    else:
+        try:
+            r = repr(v)
+        except (RecursionError, ValueError):  # deep nesting; an int past the digit limit
+            r = f"<{type(v).__name__}>"
+    return r if len(r) <= SHOW_CHARS else r[:SHOW_CHARS] + "…"
+
+
+def _one_line(text: str) -> str:
+    t = " ".join(str(text).split())
+    return t if len(t) <= MAX_MESSAGE_CHARS else t[: MAX_MESSAGE_CHARS - 1] + "…"
+
+
+def _number(p, v) -> float:
+    """A Quantity's value from a parsed (non-text) query value; ValueError with a reason."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError("is not a number")
+    try:
+        return float(v)
+    except OverflowError:
+        raise ValueError("is too large for a number") from None
+
+
+def _table(v) -> list:
+    """``psd_table`` rows as ``[[f, psd], ...]`` of floats; ValueError with a reason."""
+    form = "must be a list of [f Hz, PSD µrad²/Hz] pairs"
+    if not isinstance(v, list):
+        raise ValueError(form)
+    if len(v) > MAX_TABLE_ROWS:
+        raise ValueError(f"has {len(v):,} rows: at most {MAX_TABLE_ROWS:,} are read from a link")
+    rows = []
+    for i, r in enumerate(v):
+        if not (isinstance(r, list) and len(r) == 2 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in r)):
+            raise ValueError(f"{form}: row {i + 1} is {_show(r)}")
+        try:
+            rows.append([float(r[0]), float(r[1])])
+        except OverflowError:
+            raise ValueError(f"row {i + 1} holds a number too large for a float") from None
+    return rows
 
 
 def _coerce(name: str, text):
     """Text of a query field → the parameter's Python value (raises ValueError with a reason)."""
     p = Scenario.param[name]
-    if not isinstance(text, str):
-        return float(text) if isinstance(p, Quantity) and isinstance(text, int) else text
+    is_table = not isinstance(p, (Quantity, Count, Choice))
+    if not isinstance(text, str):  # location.query_params may give parsed values
+        if isinstance(p, Quantity):
+            return None if text is None and p.allow_None else _number(p, text)
+        return _table(text) if is_table and text is not None else text
+    limit = MAX_TABLE_CHARS if is_table else MAX_FIELD_CHARS
+    if len(text) > limit:
+        raise ValueError(f"is {len(text):,} characters long: at most {limit:,} are read")
     t = text.strip()
     if isinstance(p, Quantity):
         if t.lower() in ("", "none", "null", "auto"):
             if p.allow_None:
                 return None
-            raise ValueError("a number is required")
+            raise ValueError("is empty: a number is required")
         try:
             return float(t)
         except ValueError:
-            raise ValueError(f"{t!r} is not a number") from None
+            raise ValueError("is not a number") from None
     if isinstance(p, Count):
         try:
             return int(t)
         except ValueError:
-            raise ValueError(f"{t!r} is not an integer") from None
+            raise ValueError("is not an integer") from None
     if isinstance(p, Choice):
         for o in p.objects:
             if str(o) == t:
                 return o
-        raise ValueError(f"{t!r} is not one of " + ", ".join(str(o) for o in p.objects))
+        raise ValueError("is not one of " + ", ".join(str(o) for o in p.objects))
+    if t.lower() in ("", "none", "null"):
+        return None
     try:
-        return json.loads(t)
-    except json.JSONDecodeError:
+        value = json.loads(t)
+    except RecursionError:
+        raise ValueError("is nested too deeply") from None
+    except ValueError:  # JSONDecodeError, or an integer past Python's digit limit
         raise ValueError("is not valid JSON") from None
+    return _table(value)
 
 
 def _label(name: str) -> str:
@@ -87,44 +157,106 @@ def _label(name: str) -> str:
     return f"{name} ({p.label}{', ' + unit if unit else ''})"
 
 
+def _cost_check(sc: Scenario, view: str) -> None:
+    """Raise the cost model's refusal (a ScenarioError) when the dashboard's first computations
+    — the key-numbers card (scales) and the visible view — would not fit its limits."""
+    try:
+        from linkacq import cost
+    except ImportError:  # a linkacq without the cost model
+        return
+    cost.check_scales(sc)
+    cost.check_view(view, sc)
+
+
+def _build(values: dict, view: str) -> Scenario:
+    """The scenario of ``values`` if it is valid and affordable, else ScenarioError (or any
+    other exception a hostile value provokes; the caller reports it)."""
+    sc = Scenario(**values)
+    _cost_check(sc, view)
+    return sc
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, ScenarioError):
+        return str(exc)
+    return f"{type(exc).__name__}: {exc}"
+
+
 def parse_query(args: dict) -> AppState:
     """A share-link query → state; bad fields are reported and left at their defaults.
+
+    Never raises: a field that is malformed, out of range, too long (:data:`MAX_FIELD_CHARS`,
+    :data:`MAX_TABLE_CHARS`, :data:`MAX_TABLE_ROWS`), inconsistent with the others or too
+    costly to compute (:mod:`linkacq.cost`) falls back to its default (or the preset's value)
+    with one line in ``errors`` naming it; at most :data:`MAX_MESSAGES` lines are listed.
+    Messages are plain text that quote the offending values (cut short): escape them when
+    rendering.
 
     Parameters
     ----------
     args : dict
         ``{field: value}``; values may be str, bytes or lists of them (``pn.state.session_args``).
     """
-    q = {str(k): _one(v) for k, v in (args or {}).items()}
     errors: list[str] = []
+    try:
+        items = list((args or {}).items())
+    except Exception as exc:  # noqa: BLE001 - not a mapping: the defaults, with a message
+        items = []
+        errors.append(f"the link's query could not be read ({type(exc).__name__}) — using the "
+                      "defaults")
+    q = {}
+    for k, v in items:
+        k = k.decode("utf-8", "replace") if isinstance(k, (bytes, bytearray)) else str(k)
+        q[k] = _one(v)
+    names = set(parameter_names())
+
+    view = q.get("view", DEFAULT_VIEW)
+    if not isinstance(view, str) or view not in VIEWS:
+        errors.append(f"view = {_show(view)} is unknown: choose one of {', '.join(VIEWS)} — "
+                      f"showing {DEFAULT_VIEW!r}")
+        view = DEFAULT_VIEW
+
     values: dict = {}
     if "preset" in q:
-        key = next((k for k in PRESETS if k.lower() == str(q["preset"]).lower()), None)
+        key = next((k for k in PRESETS if k.lower() == str(q["preset"])[:50].lower()), None)
         if key is None:
-            errors.append(f"preset = {q['preset']!r} is unknown: choose one of {', '.join(PRESETS)}"
-                          " — using the defaults")
+            errors.append(f"preset = {_show(q['preset'])} is unknown: choose one of "
+                          f"{', '.join(PRESETS)} — using the defaults")
         else:
             values.update(PRESETS[key])
-    names = set(parameter_names())
+
+    unknown = [k for k in q if k not in names and k not in APP_FIELDS]
+    for k in unknown[:MAX_UNKNOWN_LISTED]:
+        errors.append(f"{_show(k)} is not a scenario parameter — ignored")
+    if len(unknown) > MAX_UNKNOWN_LISTED:
+        errors.append(f"… and {len(unknown) - MAX_UNKNOWN_LISTED:,} more fields that are not "
+                      "scenario parameters — ignored")
+
     candidates = {}
-    for k, v in q.items():
-        if k in APP_FIELDS:
+    for k in parameter_names():  # declaration order: the same messages for any key order
+        if k not in q:
             continue
-        if k not in names:
-            errors.append(f"{k!r} is not a scenario parameter — ignored")
-            continue
+        v = q[k]
         try:
             candidates[k] = _coerce(k, v)
-        except ValueError as exc:
-            errors.append(f"{_label(k)} = {v!r}: {exc} — using the default")
-    # apply one field at a time so that each bad value is named and only it is dropped
-    base = Scenario(**values) if _valid(values) else Scenario()
+        except (ValueError, TypeError) as exc:
+            errors.append(f"{_label(k)} = {_show(v)} {exc} — using the default")
+
+    try:
+        base = _build(values, view)
+    except Exception as exc:  # noqa: BLE001 - a preset that does not fit: the defaults
+        errors.append(f"preset = {_show(q['preset'])}: {_reason(exc)} — using the defaults")
+        base = Scenario()
     current = {n: getattr(base, n) for n in parameter_names()}
-    if _valid(dict(current, **candidates)):
+    try:
+        _build(dict(current, **candidates), view)
         current.update(candidates)
         candidates = {}
-    # passes until nothing more applies: coupled fields (psd_shape=table + psd_table) go in
-    # once their partner is in
+    except Exception:  # noqa: BLE001 - one at a time below names the culprit(s)
+        pass
+    # apply one field at a time so that each bad value is named and only it is dropped; passes
+    # until nothing more applies: coupled fields (psd_shape=table + psd_table) go in once their
+    # partner is in
     failed: dict = {}
     while candidates:
         progress = False
@@ -132,8 +264,8 @@ def parse_query(args: dict) -> AppState:
         for k, v in candidates.items():
             trial = dict(current, **{k: v})
             try:
-                Scenario(**trial)
-            except (ScenarioError, ValueError, TypeError) as exc:
+                _build(trial, view)
+            except Exception as exc:  # noqa: BLE001 - reported below, never raised
                 failed[k] = (v, exc)
                 continue
             current, progress = trial, True
@@ -141,32 +273,32 @@ def parse_query(args: dict) -> AppState:
             break
         candidates = {k: v for k, (v, _) in failed.items()}
     for k, (v, exc) in failed.items():
-        errors.append(f"{exc} — using {k} = {_fmt(current[k])}")
-    scenario = Scenario(**current)
-    view = str(q.get("view", DEFAULT_VIEW))
-    if view not in VIEWS:
-        errors.append(f"view = {view!r} is unknown: choose one of {', '.join(VIEWS)} — showing "
-                      f"{DEFAULT_VIEW!r}")
-        view = DEFAULT_VIEW
+        errors.append(f"{_reason(exc)} — using {k} = {_fmt(current[k])}")
+    try:
+        scenario = _build(current, view)
+    except Exception as exc:  # noqa: BLE001 - e.g. the defaults above the cost limits
+        scenario = Scenario(**current)
+        errors.append(f"{_reason(exc)}")
+
     seed = DEFAULT_SEED
     if "seed" in q:
+        text = q["seed"]
         try:
-            seed = int(str(q["seed"]).strip())
+            if not isinstance(text, (str, int)) or isinstance(text, bool) or (
+                    isinstance(text, str) and len(text) > 20):
+                raise ValueError
+            seed = int(text.strip() if isinstance(text, str) else text)
             if not 0 <= seed <= MAX_SEED:
                 raise ValueError
         except ValueError:
-            errors.append(f"seed = {q['seed']!r} must be an integer between 0 and {MAX_SEED} — "
+            errors.append(f"seed = {_show(text)} must be an integer between 0 and {MAX_SEED} — "
                           f"using {DEFAULT_SEED}")
             seed = DEFAULT_SEED
+    errors = [_one_line(e) for e in errors]
+    if len(errors) > MAX_MESSAGES:
+        errors = errors[: MAX_MESSAGES - 1] + [
+            f"… and {len(errors) - MAX_MESSAGES + 1} more problems with the link"]
     return AppState(scenario, view, seed, errors)
-
-
-def _valid(values: dict) -> bool:
-    try:
-        Scenario(**values)
-        return True
-    except (ScenarioError, ValueError, TypeError):
-        return False
 
 
 def _fmt(v) -> str:
