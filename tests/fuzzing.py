@@ -8,6 +8,7 @@ by its declared kind (``Quantity``, ``Count``, ``Choice``, ``param.List``), boun
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import pickle
@@ -393,6 +394,10 @@ def run_cli(argv, seconds=CLI_SECONDS, cwd=None) -> CLIRun:
                       dt, ru.ru_maxrss * 1024, killed.is_set())
 
 
+def _no_constant(name):
+    raise ValueError(f"{name} in the output")
+
+
 def cli_problems(run: CLIRun, names=()) -> list[str]:
     """What is wrong with one CLI run (empty: a result, or one clean error line)."""
     problems = []
@@ -405,6 +410,11 @@ def cli_problems(run: CLIRun, names=()) -> list[str]:
     if run.code == 0:
         if not run.out.strip():
             problems.append("exit 0 without output")
+        elif "--json" in run.argv:
+            try:
+                json.loads(run.out.strip().splitlines()[-1], parse_constant=_no_constant)
+            except ValueError as exc:
+                problems.append(f"--json output is not strict JSON ({exc})")
         if "Warning" in run.err:
             problems.append("warning on stderr")
     elif run.code == 2:

@@ -366,6 +366,32 @@ def test_share_link_query(q):
     assert_query_ok(bounded(_parse, q, allowed=()), q)
 
 
+def _round_trip(values):
+    from app import state
+
+    sc = Scenario(**values)
+    try:
+        state._cost_check(sc, state.DEFAULT_VIEW)
+    except ScenarioError:
+        return "too costly for the dashboard"
+    back = state.parse_query(state.to_query(sc, view="gamma", seed=7))
+    return {"errors": back.errors, "same": back.scenario.to_json() == sc.to_json(),
+            "view": back.view, "seed": back.seed}
+
+
+@fuzz_settings(40)
+@given(values=fz.scenario_values(fz.valid_value, max_size=6))
+def test_share_link_round_trip(values):
+    """A valid scenario's share link restores exactly that scenario, with no message."""
+    out = bounded(_round_trip, values)
+    if out.kind == "refused":  # not a scenario (e.g. R_max <= D_t): nothing to share
+        return
+    assert out.kind == "ok", f"{fz.short(values)}\n-> {out.describe()}"
+    if out.value != "too costly for the dashboard":
+        assert out.value == {"errors": [], "same": True, "view": "gamma", "seed": 7}, (
+            f"{fz.short(values)}: {out.value}")
+
+
 def test_share_link_payload_falls_back_per_field():
     """The issue's links: that one field falls back to its default with a message, the others
     are kept."""
@@ -402,3 +428,17 @@ def test_share_link_sizes_are_bounded():
     assert st_.scenario.psd_shape == "blwgn"  # the table fell back, and with it the shape
     assert st_.scenario.detection_radius == 200.0  # a known field after 20000 unknown ones
 
+
+
+def test_share_link_costly_field_falls_back():
+    """?integration_time=1e-9 (inside the declared bounds, 4e9 windows per passage) is refused
+    by the cost model: that field falls back with a message, the others are kept."""
+    from app import state
+
+    out = bounded(lambda q: state.parse_query(q), {"integration_time": "1e-9", "model": "lim"},
+                  allowed=())
+    assert out.kind == "ok", out.describe()
+    st_ = out.value
+    assert st_.scenario.integration_time == Scenario().integration_time, st_.errors
+    assert st_.scenario.model == "lim"
+    assert any("integration_time" in e for e in st_.errors), st_.errors

@@ -38,8 +38,8 @@ def flag_text(name):
             return repr(v)
         return str(v)
 
-    return st.one_of(fz.valid_value(name).map(text), fz.hostile_value(name).map(text),
-                     st.sampled_from(TEXTS))
+    valid = fz.valid_value(name).map(text)  # mostly valid, so that the commands run
+    return st.one_of(valid, valid, valid, fz.hostile_value(name).map(text), st.sampled_from(TEXTS))
 
 
 @st.composite
