@@ -102,9 +102,12 @@ def commands(draw):
     return [cmd, *argv, *extra], given_
 
 
-def _empty_value_problem(run, given_) -> list[str]:
-    """An empty value for a parameter that has no 'empty' meaning must be an error (6e)."""
-    empty = [n for n, t in given_.items() if t.strip() == "" and not fz.decl(n).allow_None]
+def _empty_value_problem(run, argv) -> list[str]:
+    """An empty flag value (``--rd=``, ``--preset=``) is an error (6e), except for a parameter
+    whose empty value is declared to mean "automatic" (``allow_None``: ``--waist=``)."""
+    auto = {fz.decl(n).cli for n in CLI_NAMES if fz.decl(n).allow_None}
+    empty = [a.split("=", 1)[0] for a in argv if a.startswith("--") and "=" in a
+             and not a.split("=", 1)[1].strip() and a.split("=", 1)[0] not in auto]
     if empty and run.code == 0:
         return [f"empty value of {', '.join(empty)} accepted"]
     return []
@@ -118,7 +121,7 @@ def run_batch(cases):
         # an error about a file may name the file instead of a parameter
         files = [a.split("=", 1)[1] for a in argv if a.startswith(("--scenario=", "--psd-file="))]
         problems = (fz.cli_problems(run, COMMAND_FLAGS + tuple(files))
-                    + _empty_value_problem(run, given_))
+                    + _empty_value_problem(run, argv))
         if problems:
             bad.append(f"{'; '.join(problems)}:\n{run.describe()}")
     return bad
