@@ -132,9 +132,9 @@ def scales_and_mc(values: dict, trials: int):
 
 @fuzz_settings(60)
 @given(values=fz.scenario_values(fz.valid_value, max_size=6))
-@example(values={"integration_time": 1e-9})
-@example(values={"sigma_uc": 1e7})
-@example(values={"beam_waist": 1e-3})
+@example(values={"integration_time": 1e-9})  # issue 12: "mc --t-int 1e-9" (cost)
+@example(values={"sigma_uc": 1e7})  # issue 12: "mc --sigma-uc 1e7" (cost)
+@example(values={"beam_waist": 1e-3})  # issue 12: "mc --waist 1e-3" ZeroDivisionError
 def test_api_scales_and_monte_carlo(values):
     """Scenarios whose every value is in bounds: scales() and montecarlo.run() give defined
     values or a ScenarioError (e.g. a cost refusal), within the budget."""
@@ -258,6 +258,7 @@ def _parse_and_load(text):
     return {"rows": len(f), "rms_ok": math.isfinite(rms) and rms >= 0}
 
 
+@pytest.mark.filterwarnings("ignore:Generating overly large repr")
 @fuzz_settings(80)
 @given(text=csv_texts)
 def test_psd_csv_text(text):
@@ -357,6 +358,7 @@ def assert_query_ok(out, q):
 
 @fuzz_settings(120)
 @given(q=queries())
+# the issue's links: "dashboard failed to start" (MemoryError / RecursionError), injection
 @example(q={"integration_time": "1e-9"})
 @example(q={"psd_shape": "table", "psd_table": "[" * 100000 + "]" * 100000})
 @example(q={"seed": "1" * 5000})

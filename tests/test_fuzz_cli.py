@@ -129,6 +129,7 @@ def run_batch(cases):
 
 @fuzz_settings(12)
 @given(cases=st.lists(commands(), min_size=2, max_size=2))
+# the commands: > 60 s, MemoryError, ZeroDivisionError, '--rd ""' silently defaulted
 @example(cases=[(["scales", "--t-int=1e-4"], {"integration_time": "1e-4"}),
                 (["analytic", "--windows=1000000000"], {})])
 @example(cases=[(["mc", "--waist=1e-3", "--executor=serial", "--trials=50"],
