@@ -345,7 +345,19 @@ def _parse(q):
     Scenario(**{n: getattr(st_.scenario, n) for n in fz.NAMES})  # the values are valid
     assert isinstance(st_.view, str) and isinstance(st_.seed, int)
     assert all(isinstance(e, str) for e in st_.errors)
-    return {"errors": st_.errors, "n_fields": len(q)}
+    return {"errors": st_.errors, "n_fields": len(q), "markup": _foreign_markup(st_.errors)}
+
+
+def _foreign_markup(errors) -> list[str]:
+    """Markup in the notice as the dashboard renders it (app.safe.message_html) other than the
+    notice's own tags: any is a payload that reached the page unescaped."""
+    import re
+
+    from app import safe
+
+    html = safe.message_html("The link had problems; those fields use their defaults:", errors)
+    rest = re.sub(r"</?(p|b|ul|li)( style='[^'<>]*')?>", "", html)
+    return re.findall(r"<[^>]{0,40}", rest)
 
 
 def assert_query_ok(out, q):
@@ -354,6 +366,7 @@ def assert_query_ok(out, q):
     assert len(errors) <= 50, f"{len(errors)} messages for {fz.short(q)}"
     for e in errors:
         assert e.strip() and "\n" not in e and len(e) <= 600, f"{fz.short(q)}: message {e[:700]!r}"
+    assert not out.value["markup"], f"{fz.short(q)}: unescaped markup {out.value['markup']}"
 
 
 @fuzz_settings(120)
