@@ -12,6 +12,7 @@ import json
 import math
 import os
 import pickle
+import re
 import resource
 import signal
 import subprocess
@@ -223,6 +224,16 @@ def names_a_parameter(message: str, extra=()) -> bool:
     return any(w and w in message for w in words)
 
 
+_INTERNAL = re.compile(r"(?<![\w.])_[A-Za-z]\w*|\bnumpy\b|\bnp\.|\barray\(|\bdtype\b|"
+                       r"Scenario\.\w+|<class ")
+
+
+def unclean(message: str) -> list[str]:
+    """Internal names (``_float_or_none``, ``Scenario.psd_table``) or raw numpy / Python type
+    text in a user-facing message (issue 12, part 7)."""
+    return _INTERNAL.findall(message)
+
+
 def short(v, n=200) -> str:
     try:
         r = repr(v)
@@ -367,7 +378,9 @@ def run_cli(argv, seconds=CLI_SECONDS, cwd=None) -> CLIRun:
     env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
         t0 = time.monotonic()
-        proc = subprocess.Popen([sys.executable, "-m", "linkacq.cli", *map(str, argv)],
+        # arguments as bytes: a shell passes any bytes but NUL (lone surrogates → invalid UTF-8)
+        args = [str(a).replace("\x00", "").encode("utf-8", "surrogatepass") for a in argv]
+        proc = subprocess.Popen([sys.executable, "-m", "linkacq.cli", *args],
                                 stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=env,
                                 cwd=cwd, preexec_fn=_limit_child)
         killed = threading.Event()
@@ -423,6 +436,8 @@ def cli_problems(run: CLIRun, names=()) -> list[str]:
             problems.append("exit 2 without exactly one 'linkacq: error:' line on stderr")
         elif not names_a_parameter(lines[0], names):
             problems.append("the error names no parameter")
+        elif unclean(lines[0]):
+            problems.append(f"internal names in the error: {unclean(lines[0])}")
     elif not run.timed_out:
         problems.append(f"exit status {run.code}")
     return problems

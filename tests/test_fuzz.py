@@ -31,6 +31,7 @@ def assert_ok_or_refused(out: fz.Outcome, case) -> None:
         assert msg.strip() and "\n" not in msg.strip(), f"{fz.short(case)}: message {msg!r}"
         assert "Traceback" not in msg and len(msg) <= 2000, f"{fz.short(case)}: {msg[:300]!r}"
         assert fz.names_a_parameter(msg), f"{fz.short(case)}: the message names no parameter: {msg!r}"
+        assert not fz.unclean(msg), f"{fz.short(case)}: internal names in the message: {msg!r}"
 
 
 # --- 1. the Python API -----------------------------------------------------------------------
@@ -366,6 +367,7 @@ def assert_query_ok(out, q):
     assert len(errors) <= 50, f"{len(errors)} messages for {fz.short(q)}"
     for e in errors:
         assert e.strip() and "\n" not in e and len(e) <= 600, f"{fz.short(q)}: message {e[:700]!r}"
+        assert not fz.unclean(e), f"{fz.short(q)}: internal names in the message {e!r}"
     assert not out.value["markup"], f"{fz.short(q)}: unescaped markup {out.value['markup']}"
 
 
