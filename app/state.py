@@ -56,8 +56,8 @@ MAX_MESSAGE_CHARS = 400
 
 def _one(v):
     """session_args give lists of bytes; location.query_params give str / parsed values."""
-    if isinstance(v, (list, tuple)):
-        v = v[-1] if v else ""
+    if isinstance(v, (list, tuple)) and all(isinstance(x, (str, bytes, bytearray)) for x in v):
+        v = v[-1] if v else ""  # repeated field: the last one wins
     if isinstance(v, (bytes, bytearray)):
         v = bytes(v[: MAX_TABLE_CHARS * 4 + 1]).decode("utf-8", "replace")
     return v

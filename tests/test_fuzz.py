@@ -314,7 +314,10 @@ def query_values(name):
 
 @st.composite
 def queries(draw):
-    q = draw(fz.scenario_values(query_values, min_size=0, max_size=5))
+    if draw(st.integers(0, 3)) == 0:  # parsed values (pn.state.location.query_params)
+        q = draw(fz.scenario_values(fz.hostile_value, min_size=0, max_size=5))
+    else:
+        q = draw(fz.scenario_values(query_values, min_size=0, max_size=5))
     for app_field, values in (("view", st.one_of(st.sampled_from(["rms", "gamma", "psd"]),
                                                   st.sampled_from(PAYLOADS))),
                               ("seed", st.one_of(st.integers(-5, 2**60).map(str),
@@ -330,6 +333,8 @@ def queries(draw):
         for i in range(draw(st.integers(100, 5000))):
             q[f"k{i}<b>"] = "1"
     form = draw(st.sampled_from(["str", "bytes", "list"]))
+    if not all(isinstance(v, str) for v in q.values()):
+        form = "str"
     if form == "bytes":
         q = {k: [v.encode("utf-8", "surrogatepass")] for k, v in q.items()}
     elif form == "list":
