@@ -157,7 +157,8 @@ def _scenario_file(path, data: bytes):
     ns = argparse.Namespace(preset=None, scenario=str(path), psd_file=None)
     for n in fz.NAMES:
         setattr(ns, n, None)
-    return cli.scenario_from_args(ns).to_spec()
+    sc = cli.scenario_from_args(ns)
+    return {n: fz.short(getattr(sc, n)) for n in fz.NAMES if not fz.declared_type_ok(n, getattr(sc, n))}
 
 
 def _json_text(obj) -> bytes:
@@ -217,6 +218,9 @@ def test_scenario_json_files(data, tmp_path_factory):
     if out.kind == "refused":
         assert out.error.strip() and "\n" not in out.error.strip() and len(out.error) <= 2000, (
             f"{fz.short(data)}: {out.error[:400]!r}")
+        assert not fz.unclean(out.error), f"{fz.short(data)}: internal names in {out.error!r}"
+    else:
+        assert not out.value, f"{fz.short(data)} was accepted with values of the wrong type: {out.value}"
 
 
 # --- 4. PSD CSV ------------------------------------------------------------------------------
