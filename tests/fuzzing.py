@@ -44,6 +44,10 @@ def fuzz_settings(max_examples: int):
 #: Budget of one Python-API case (a forked child): wall time [s] and extra address space [B].
 CASE_SECONDS = 20.0
 CASE_MEMORY = 1 << 30
+#: Cost limits (linkacq.cost) for the Python-API computations: lower than the defaults, so that
+#: a case is refused after at most ~1 s of work and the suite stays fast; the CLI fuzz runs with
+#: the defaults.
+FAST_COST_LIMITS = {"LINKACQ_MAX_WORK": "2e7", "LINKACQ_MAX_MEMORY_MB": "400"}
 
 NAMES = parameter_names()
 
@@ -270,12 +274,13 @@ def _vm_size() -> int:
 
 
 def bounded(fn, *args, allowed=(ScenarioError,), seconds=CASE_SECONDS, memory=CASE_MEMORY,
-            **kwargs) -> Outcome:
+            env=None, **kwargs) -> Outcome:
     """Run ``fn(*args, **kwargs)`` in a forked child with at most ``memory`` bytes of address
     space beyond this process's and ``seconds`` of wall time; the return value must pickle.
 
     Exceptions of the ``allowed`` types are ``refused``; a MemoryError (the limit) or any other
-    exception is a ``crash``; a child past its time is killed (``timeout``).
+    exception is a ``crash``; a child past its time is killed (``timeout``).  ``env``:
+    environment variables set in the child only.
     """
     r, w = os.pipe()
     limit = _vm_size() + int(memory)
@@ -285,6 +290,7 @@ def bounded(fn, *args, allowed=(ScenarioError,), seconds=CASE_SECONDS, memory=CA
         code = 0
         try:
             os.close(r)
+            os.environ.update(env or {})
             resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
             cpu = int(seconds) + 5
             resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))

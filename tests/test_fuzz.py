@@ -139,7 +139,7 @@ def scales_and_mc(values: dict, trials: int):
 def test_api_scales_and_monte_carlo(values):
     """Scenarios whose every value is in bounds: scales() and montecarlo.run() give defined
     values or a ScenarioError (e.g. a cost refusal), within the budget."""
-    out = bounded(scales_and_mc, values, 40)
+    out = bounded(scales_and_mc, values, 40, env=fz.FAST_COST_LIMITS)
     assert_ok_or_refused(out, values)
     if out.kind == "ok":
         assert not out.value, f"{fz.short(values)}: {out.value}"
