@@ -40,9 +40,13 @@ def build(values: dict):
     sc = Scenario(**values)
     bad = {n: fz.short(getattr(sc, n)) for n in fz.NAMES
            if not fz.declared_type_ok(n, getattr(sc, n))}
-    again = Scenario.from_spec(json.loads(sc.to_json()))
-    return {"bad_types": bad, "round_trip": json.loads(again.to_json()) == json.loads(sc.to_json()),
-            "spec": fz.short(sc.to_spec())}
+    text = sc.to_json()
+    try:  # a refusal here is a failure of the round trip, not a refusal of the input
+        same = json.loads(Scenario.from_spec(json.loads(text)).to_json()) == json.loads(text)
+    except ScenarioError as exc:
+        same = False
+        text += f" (from_spec refused it: {exc})"
+    return {"bad_types": bad, "round_trip": same, "spec": fz.short(text, 400)}
 
 
 def assert_built_well(out, case):
@@ -50,7 +54,8 @@ def assert_built_well(out, case):
     if out.kind == "ok":
         assert not out.value["bad_types"], (
             f"{fz.short(case)} was accepted with values of the wrong type: {out.value['bad_types']}")
-        assert out.value["round_trip"], f"{fz.short(case)}: to_json/from_spec changed it"
+        assert out.value["round_trip"], (
+            f"{fz.short(case)}: to_json/from_spec changed it: {out.value['spec']}")
 
 
 @pytest.mark.parametrize("name", fz.NAMES)
