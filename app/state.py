@@ -7,7 +7,11 @@ the defaults, one query field each, lists as JSON), plus ``view`` (visible tab) 
     ?scan_speed=100&model=lim&view=gamma&seed=7
 
 :func:`parse_query` turns such a query back into a state; a bad field produces a readable
-message naming it, and only that field falls back to its default.
+message naming it, and only that field falls back to its default.  Every query is untrusted
+input: what is parsed is bounded (:data:`MAX_FIELD_CHARS`, :data:`MAX_TABLE_CHARS`,
+:data:`MAX_TABLE_ROWS`, :data:`MAX_MESSAGES`), values quoted back are cut short, and a field
+that the cost model (:mod:`linkacq.cost`) refuses falls back like an invalid one.  Messages are
+plain text: the dashboard escapes them (:mod:`app.safe`).
 """
 
 from __future__ import annotations
@@ -80,7 +84,7 @@ def _one_line(text: str) -> str:
     return t if len(t) <= MAX_MESSAGE_CHARS else t[: MAX_MESSAGE_CHARS - 1] + "…"
 
 
-def _number(p, v) -> float:
+def _number(v) -> float:
     """A Quantity's value from a parsed (non-text) query value; ValueError with a reason."""
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ValueError("is not a number")
@@ -115,7 +119,7 @@ def _coerce(name: str, text):
     is_table = not isinstance(p, (Quantity, Count, Choice))
     if not isinstance(text, str):  # location.query_params may give parsed values
         if isinstance(p, Quantity):
-            return None if text is None and p.allow_None else _number(p, text)
+            return None if text is None and p.allow_None else _number(text)
         return _table(text) if is_table and text is not None else text
     limit = MAX_TABLE_CHARS if is_table else MAX_FIELD_CHARS
     if len(text) > limit:
