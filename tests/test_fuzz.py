@@ -473,3 +473,12 @@ def test_share_link_costly_field_falls_back():
     assert st_.scenario.integration_time == Scenario().integration_time, st_.errors
     assert st_.scenario.model == "lim"
     assert any("integration_time" in e for e in st_.errors), st_.errors
+
+
+def test_share_link_parsed_table_is_kept_whole():
+    """A parsed list value (pn.state.location.query_params) is the table, not its last row."""
+    from app import state
+
+    table = [[0.01, 100.0], [1.0, 1.0], [10.0, 0.01]]
+    st_ = state.parse_query({"psd_shape": "table", "psd_table": table})
+    assert st_.errors == [] and [list(r) for r in st_.scenario.psd_table] == table
