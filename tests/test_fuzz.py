@@ -262,22 +262,27 @@ csv_texts = st.one_of(
 
 
 def _parse_and_load(text):
+    """Parse, load, and use the table as --psd-file does (scales of M1 with it)."""
     f, p = spectra.parse_psd_csv(text, "fuzz.csv")
     s = spectra.load_psd_csv(text if ("\n" in text or "," in text) else text + "\n", sided="one")
     rms = float(s.rms())
-    return {"rows": len(f), "rms_ok": math.isfinite(rms) and rms >= 0}
+    sc = Scenario(psd_shape="table", sided="one", psd_table=[[float(a), float(b)]
+                                                              for a, b in zip(s.f, s.psd_table)])
+    bad = [k for k, v in analytic.scales(sc).items() if not _scalar_ok(k, v)]
+    return {"rows": len(f), "rms_ok": math.isfinite(rms) and rms >= 0, "bad_scales": bad}
 
 
 @pytest.mark.filterwarnings("ignore:Generating overly large repr")
 @fuzz_settings(80)
 @given(text=csv_texts)
+@example(text="1e-300, 1\n2e-300, 1\n3e-300, 1")  # issue 12: "Failed to converge" (brentq)
 def test_psd_csv_text(text):
     """parse_psd_csv / load_psd_csv: arrays and a spectrum with a finite RMS, or a ValueError
     naming the line or the value."""
     out = bounded(_parse_and_load, text, allowed=(ValueError,))
     assert out.kind in ("ok", "refused"), f"{fz.short(text)}\n-> {out.describe()}"
     if out.kind == "ok":
-        assert out.value["rms_ok"], f"{fz.short(text)}: {out.value}"
+        assert out.value["rms_ok"] and not out.value["bad_scales"], f"{fz.short(text)}: {out.value}"
     else:
         assert out.error.strip() and "\n" not in out.error.strip(), (
             f"{fz.short(text)}: {out.error[:300]!r}")
