@@ -79,6 +79,8 @@ def test_api_combinations(values):
 @fuzz_settings(60)
 @given(spec=fz.scenario_values(fz.hostile_value, max_size=4),
        preset=st.sampled_from([None, "M1", "m2", "fig2", "nope", "", 1, None]))
+@example(spec={"detection_radius": 10**400}, preset=None)  # OverflowError (FUZZ_FINDINGS 1)
+@example(spec={"psd_table": "abc", "psd_shape": "table"}, preset=None)  # issue 12: raw param error
 def test_api_from_spec(spec, preset):
     """Scenario.from_spec with a dict, and with its JSON text (json.dumps may write NaN)."""
     if preset is not None:
