@@ -168,8 +168,14 @@ def _cost_check(sc: Scenario, view: str) -> None:
         from linkacq import cost
     except ImportError:  # a linkacq without the cost model
         return
-    cost.check_scales(sc)
-    cost.check_view(view, sc)
+    # (missing checks are skipped rather than failing every field of every link;
+    # tests/test_fuzz.py::test_share_link_costly_field_falls_back notices)
+    check_scales = getattr(cost, "check_scales", None)
+    check_view = getattr(cost, "check_view", None)
+    if check_scales is not None:
+        check_scales(sc)
+    if check_view is not None:
+        check_view(view, sc)
 
 
 def _build(values: dict, view: str) -> Scenario:
