@@ -44,10 +44,6 @@ def fuzz_settings(max_examples: int):
 #: Budget of one Python-API case (a forked child): wall time [s] and extra address space [B].
 CASE_SECONDS = 20.0
 CASE_MEMORY = 1 << 30
-#: Cost limits (linkacq.cost) for the Python-API computations: lower than the defaults, so that
-#: a case is refused after at most ~1 s of work and the suite stays fast; the CLI fuzz runs with
-#: the defaults.
-FAST_COST_LIMITS = {"LINKACQ_MAX_WORK": "2e7", "LINKACQ_MAX_MEMORY_MB": "400"}
 
 NAMES = parameter_names()
 

@@ -111,10 +111,15 @@ def _scalar_ok(key, v) -> bool:
 
 
 def scales_and_mc(values: dict, trials: int):
-    """analytic.scales and a tiny serial Monte Carlo run; what is wrong with their values."""
+    """analytic.scales and a tiny serial Monte Carlo run, each refused (ScenarioError) or not on
+    its own: what is wrong with their values, and their refusals."""
     sc = Scenario(**values)
-    problems = []
-    s = analytic.scales(sc)
+    problems, refusals = [], []
+    try:
+        s = analytic.scales(sc)
+    except ScenarioError as exc:
+        refusals.append(str(exc))
+        s = {}
     for k, v in s.items():
         if not _scalar_ok(k, v):
             problems.append(f"scales[{k!r}] = {v!r}")
@@ -122,7 +127,11 @@ def scales_and_mc(values: dict, trials: int):
         v = s.get(k)
         if isinstance(v, float) and math.isfinite(v) and not 0.0 <= v <= 1.0:
             problems.append(f"scales[{k!r}] = {v!r} is not a probability")
-    r = montecarlo.run(sc, trials=trials, seed=0, executor="serial")
+    try:
+        r = montecarlo.run(sc, trials=trials, seed=0, executor="serial")
+    except ScenarioError as exc:
+        refusals.append(str(exc))
+        return problems, refusals
     if r.trials != trials or not 0 <= r.failures <= r.inside or r.outside_scan > r.trials:
         problems.append(f"mc counts {r.trials}, {r.failures}, {r.outside_scan}")
     if r.inside > 0:
@@ -135,7 +144,7 @@ def scales_and_mc(values: dict, trials: int):
         t = r.detection_times
         if not (t.min() >= 0 and math.isfinite(float(t.max()))):
             problems.append(f"detection times [{t.min()}, {t.max()}]")
-    return problems
+    return problems, refusals
 
 
 @fuzz_settings(60)
@@ -146,10 +155,13 @@ def scales_and_mc(values: dict, trials: int):
 def test_api_scales_and_monte_carlo(values):
     """Scenarios whose every value is in bounds: scales() and montecarlo.run() give defined
     values or a ScenarioError (e.g. a cost refusal), within the budget."""
-    out = bounded(scales_and_mc, values, 40, env=fz.FAST_COST_LIMITS)
-    assert_ok_or_refused(out, values)
+    out = bounded(scales_and_mc, values, 40)
+    assert_ok_or_refused(out, values)  # refused here: the scenario itself
     if out.kind == "ok":
-        assert not out.value, f"{fz.short(values)}: {out.value}"
+        problems, refusals = out.value
+        assert not problems, f"{fz.short(values)}: {problems}"
+        for msg in refusals:  # scales or the Monte Carlo refused (e.g. by the cost model)
+            assert_ok_or_refused(fz.Outcome("refused", error=msg), values)
 
 
 # --- 3. scenario JSON files ------------------------------------------------------------------
