@@ -159,8 +159,11 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         except UnicodeDecodeError:
             raise CLIError(f"--scenario {args.scenario}: not a UTF-8 text file (a JSON object "
                            "{name: value} expected)") from None
-        raw = parse_spec(text)
-        from_file = Scenario.from_spec(raw)  # validates on its own first
+        try:
+            raw = parse_spec(text)
+            from_file = Scenario.from_spec(raw)  # validates on its own first
+        except ScenarioError as exc:
+            raise CLIError(f"--scenario {args.scenario}: {exc}") from None
         if "preset" in raw:
             values = dict(PRESETS[_preset_key(raw["preset"])])
         # every key present overrides the preset, also one equal to the default

@@ -101,6 +101,9 @@ class Quantity(param.Number):
             return
         if isinstance(val, bool) or not isinstance(val, (int, float)):
             raise ScenarioError(f"{_name(self)} = {_short(val)} is not a number ({self.unit or 'dimensionless'})")
+        if isinstance(val, int) and abs(val) > 1e308:  # math.isfinite would overflow
+            raise ScenarioError(f"{_name(self)} = {_short(val)} is out of range: allowed "
+                                f"{_range_text(self.bounds, self.inclusive_bounds, self.unit)}")
         if not math.isfinite(val):
             u = f" {self.unit}" if self.unit else ""
             raise ScenarioError(f"{_name(self)} = {val}{u}: must be a finite number")
@@ -505,7 +508,10 @@ def parse_spec(spec: dict | str) -> dict:
 def _coerce(p, v):
     """JSON gives ints for floats and lists for tuples; accept those."""
     if isinstance(p, Quantity) and isinstance(v, int) and not isinstance(v, bool):
-        return float(v)
+        try:
+            return float(v)
+        except OverflowError:  # kept as it is: the declaration refuses it with its range
+            return v
     return v
 
 

@@ -166,6 +166,10 @@ def _filon_cosine(
     ndarray
         Autocovariance contribution [µrad²], shape of ``tau``.
     """
+    # in units of the largest PSD value: near the float limit (a table of 1e308) S̄ = ½(sa + sb)
+    # would overflow, while the autocovariance itself (at most σ², checked finite) does not
+    scale = float(max(np.max(np.abs(sa), initial=0.0), np.max(np.abs(sb), initial=0.0))) or 1.0
+    sa, sb = sa / scale, sb / scale
     h = (b - a)[:, None]
     c = (0.5 * (a + b))[:, None]
     mean = (0.5 * (sa + sb))[:, None]
@@ -185,7 +189,7 @@ def _filon_cosine(
         j1 = np.where(small, x * (1.0 / 3.0 - x2 * (1.0 / 30.0 - x2 / 840.0)), (sinc - cx) / xs)
         term = mean * np.cos(wc) * sinc - half_d * np.sin(wc) * j1
         out[start : start + step] = np.einsum("ij,ij->j", np.broadcast_to(h, term.shape), term)
-    return out.reshape(tau.shape)
+    return out.reshape(tau.shape) * scale
 
 
 def _geometric_pieces(
