@@ -13,18 +13,20 @@ import json
 import math
 import threading
 import time
+from functools import partial
 
 import holoviews as hv
 import numpy as np
 import panel as pn
 import param
+from holoviews.core.spaces import get_nested_dmaps
 from panel.io.state import set_curdoc
 
 from linkacq import spectra
 from linkacq.analytic import SCALES_UNITS, undefined_note
 from linkacq.scenario import PRESETS, Choice, Count, Quantity, Scenario, ScenarioError
 
-from app import curves, lifecycle, plots, safe, scheduler
+from app import compute, curves, lifecycle, plots, safe, scheduler
 from app.resources import use_local_resources
 from app.scheduler import LIVE_DASHBOARDS
 from app import state as appstate
@@ -65,6 +67,10 @@ LOG_RANGES = {"target_p_fail": (1e-9, 0.5)}
 TRIALS_DEFAULT = 4000
 #: Shortest interval between two Monte Carlo pushes to the browser [s].
 MC_PUSH_INTERVAL = 0.4
+#: A computation still running after this long [ms] shows "computing…" in the page.
+COMPUTING_NOTE_MS = 150
+#: A stream that only says "draw again": the DynamicMaps read the data from the dashboard.
+Redraw = hv.streams.Stream.define("Redraw")
 
 
 class MessageBox(pn.pane.HTML):
@@ -196,13 +202,20 @@ def _sci(v, unit=""):
 
 
 class Dashboard(pn.viewable.Viewer):
-    """One session's dashboard. ``query``: share-link fields (defaults to the request's)."""
+    """One session's dashboard. ``query``: share-link fields (defaults to the request's).
+
+    Served, every computation (view, key-number card, tolerance solvers, MC sweep points) runs
+    in the server's :class:`app.compute.ComputePool`, off the event loop: a change submits one
+    job (replacing this session's queued one), the page says "computing…" if it takes a while,
+    and the result is applied on the session's own loop only if no newer change came meanwhile
+    (:class:`app.compute.Latest`). Without a server (tests, notebooks) it computes in place.
+    """
 
     view = param.Selector(objects=list(curves.VIEWS), default=appstate.DEFAULT_VIEW)
     seed = param.Integer(default=appstate.DEFAULT_SEED, bounds=(0, appstate.MAX_SEED))
 
     def __init__(self, query: dict | None = None, sched: scheduler.Scheduler | None = None,
-                 **params):
+                 pool: compute.ComputePool | None = None, **params):
         super().__init__(**params)
         if query is None:
             query = dict(pn.state.session_args or {}) if pn.state.curdoc else {}
@@ -214,8 +227,18 @@ class Dashboard(pn.viewable.Viewer):
         self._mc_pending = False
         self._last_push = 0.0
         self._updating = False
-        self._stale = set(curves.VIEWS)
-        self._data: dict[str, curves.ViewData] = {}
+        self._served = self._doc is not None and self._doc.session_context is not None
+        self._pool = pool or (compute.get_pool() if self._served else None)
+        self._key = object()  # this session in the compute pool
+        self._latest = compute.Latest()  # generation of the latest computation request
+        self._computing = False
+        self._error = ""  # message of the latest computation if it failed
+        self._loaded = not self._served  # the browser reported the document ready
+        self._pending = None  # a result that came before the browser was ready
+        self._data: dict[str, curves.ViewData] = {}  # the latest result, by view
+        self._scales: dict = {}  # analytic.scales of the latest result (the card)
+        self._result_sc = None  # the scenario of the latest result
+        self._mc_pts: list | None = None  # MC sweep points of the latest result
         self._mc_results: list[dict] = []
         self._after_pending = False  # the deferred half of _refresh is scheduled
         self._then_restart = self._then_url = False
@@ -255,8 +278,10 @@ class Dashboard(pn.viewable.Viewer):
                                                sizing_mode="stretch_width")
         self.progress_text = pn.pane.Str("", css_classes=["mc-progress"])
         self.card = pn.pane.HTML("", css_classes=["key-numbers"], sizing_mode="stretch_width")
-        self.view_note = pn.pane.Markdown("", css_classes=["view-note"],
-                                          styles={"font-size": "0.9em"})
+        # HTML of escaped text only (the note of a view, "computing…", an error message)
+        self.view_note = pn.pane.HTML("<i>computing…</i>" if self._served else "",
+                                      css_classes=["view-note"],
+                                      styles={"font-size": "0.9em"}, sizing_mode="stretch_width")
         self.csv_download = pn.widgets.FileDownload(callback=self._csv, filename="linkacq.csv",
                                                     label="CSV of this view",
                                                     css_classes=["dl-csv"])
@@ -272,7 +297,6 @@ class Dashboard(pn.viewable.Viewer):
         # every --check-unused-sessions ms), a failure below, or — as a backstop — this object
         # being garbage-collected (the scheduler holds its callback weakly).
         self.mc = sched.open_session(self._mc_updated)
-        self._served = self._doc is not None and self._doc.session_context is not None
         if self._served:
             pn.state.on_session_destroyed(self._destroyed)
             # A closed tab stops its MC at once (the session is destroyed only later): pushes
@@ -286,7 +310,7 @@ class Dashboard(pn.viewable.Viewer):
             # HoloViews plot refreshed by an MC push re-schedules itself on every tick until it
             # is: a tab closed before then would keep its session's document lock busy forever,
             # Bokeh would never expire it, and the whole dashboard would stay in memory.
-            self._refresh(restart=not self._served, url=False, defer=False)
+            self._refresh(restart=True, url=False, defer=False)
             if self._served:
                 pn.state.onload(self._on_loaded)
         except BaseException:
@@ -295,36 +319,78 @@ class Dashboard(pn.viewable.Viewer):
         LIVE_DASHBOARDS.add(self)
 
     def _on_loaded(self):
-        if not self.mc.closed:
+        self._loaded = True
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            self._apply_result(*pending)
+        elif not self.mc.closed:
             self._restart_mc()
 
     # --- layout -----------------------------------------------------------------------------
     def _build_views(self):
-        self.pipes = {v: hv.streams.Pipe(data=self._compute(v)) for v in curves.VIEWS}
-        self.mc_pipes = {v: hv.streams.Pipe(data=[]) for v in curves.MC_VIEWS}
+        # What each plot shows: the DynamicMaps read it whenever they draw (first render, a tab
+        # shown again, a full redraw); a live plot of a swept view is patched in place instead.
+        # Until the first result: empty curves (the structure of the default scenario's view).
+        self._shown = {v: compute.placeholder(v) for v in curves.VIEWS}
+        self._mc_shown = {v: [] for v in curves.MC_VIEWS}
+        self._redraw = {v: Redraw() for v in curves.VIEWS}
+        self._mc_redraw = {v: Redraw() for v in curves.MC_VIEWS}
+        self._panes, self._dmaps = {}, {}
+        shown = self._shown
         panes = {}
         for v in curves.MC_VIEWS:
-            dm = hv.DynamicMap(plots.sweep_overlay, streams={"vd": self.pipes[v].param.data})
-            mc = hv.DynamicMap(lambda data, v=v: plots.mc_overlay(v, data or []),
-                               streams=[self.mc_pipes[v]])
-            panes[v] = pn.pane.HoloViews((dm * mc).opts(**plots.sweep_plot_opts(v)),
-                                         sizing_mode="stretch_width", min_height=420,
+            dm = hv.DynamicMap(lambda v=v: plots.sweep_overlay(shown[v]), streams=[self._redraw[v]])
+            mc = hv.DynamicMap(lambda v=v: plots.mc_overlay(v, self._mc_shown[v]),
+                               streams=[self._mc_redraw[v]])
+            obj = (dm * mc).opts(**plots.sweep_plot_opts(v))
+            self._dmaps[v] = get_nested_dmaps(obj)
+            panes[v] = pn.pane.HoloViews(obj, sizing_mode="stretch_width", min_height=420,
                                          css_classes=[f"plot-{v}"])
-        panes["geometry"] = pn.pane.HoloViews(
-            hv.DynamicMap(plots.geometry_overlay, streams={"vd": self.pipes["geometry"].param.data}),
-            sizing_mode="stretch_width", min_height=500, css_classes=["plot-geometry"])
-        psd = hv.DynamicMap(plots.psd_overlay, streams={"vd": self.pipes["spectrum"].param.data})
-        acf = hv.DynamicMap(plots.acf_overlay, streams={"vd": self.pipes["spectrum"].param.data})
+        geo = hv.DynamicMap(lambda: plots.geometry_overlay(shown["geometry"]),
+                            streams=[self._redraw["geometry"]])
+        psd = hv.DynamicMap(lambda: plots.psd_overlay(shown["spectrum"]),
+                            streams=[self._redraw["spectrum"]])
+        acf = hv.DynamicMap(lambda: plots.acf_overlay(shown["spectrum"]),
+                            streams=[self._redraw["spectrum"]])
+        beam = hv.DynamicMap(lambda: plots.beam_overlay(shown["beam"]),
+                             streams=[self._redraw["beam"]])
+        self._dmaps.update(geometry=[geo], spectrum=[psd, acf], beam=[beam])
+        panes["geometry"] = pn.pane.HoloViews(geo, sizing_mode="stretch_width", min_height=500,
+                                              css_classes=["plot-geometry"])
         panes["spectrum"] = pn.Row(pn.pane.HoloViews(psd, sizing_mode="stretch_width"),
                                    pn.pane.HoloViews(acf, sizing_mode="stretch_width"),
                                    css_classes=["plot-spectrum"], min_height=380)
-        panes["beam"] = pn.pane.HoloViews(
-            hv.DynamicMap(plots.beam_overlay, streams={"vd": self.pipes["beam"].param.data}),
-            sizing_mode="stretch_width", min_height=440, css_classes=["plot-beam"])
+        panes["beam"] = pn.pane.HoloViews(beam, sizing_mode="stretch_width", min_height=440,
+                                          css_classes=["plot-beam"])
+        self._panes = {v: [panes[v]] for v in curves.VIEWS}
+        self._panes["spectrum"] = list(panes["spectrum"].objects)
         self.tabs = pn.Tabs(*[(curves.VIEW_TITLES[v], panes[v]) for v in curves.VIEWS],
                             active=curves.VIEWS.index(self.view), dynamic=True,
                             css_classes=["views"], sizing_mode="stretch_width")
         self.tabs.param.watch(self._on_tab, "active")
+
+    def _live_plots(self, view: str) -> list:
+        """The rendered HoloViews plots of a view (none while its tab was never shown)."""
+        return [plot for pane in self._panes[view] for plot, _ in pane._plots.values()]
+
+    def _show(self, view: str, vd: curves.ViewData):
+        """Draw ``vd``: patch the live plot's data sources (swept views) or redraw the view's
+        plots; a view not drawn yet reads ``vd`` when it is (its tab shown)."""
+        self._shown[view] = vd
+        self._update_view(view, lambda p: view in curves.MC_VIEWS and _patch_sweep(p, vd),
+                          self._redraw[view])
+
+    def _show_mc(self, view: str, points: list[dict]):
+        self._mc_shown[view] = points
+        self._update_view(view, lambda p: _patch_mc(p, view, points), self._mc_redraw[view])
+
+    def _update_view(self, view, patch, redraw):
+        live = self._live_plots(view)
+        if live and not all([patch(p) for p in live]):
+            redraw.event()  # a full HoloViews redraw
+            return
+        for dm in self._dmaps[view]:
+            dm.reset()  # a later render (the tab shown again) draws the new data
 
     def __panel__(self):
         if getattr(self, "_layout", None) is None:
@@ -409,7 +475,6 @@ class Dashboard(pn.viewable.Viewer):
 
     def _on_seed(self, ev):
         self.seed = int(ev.new)
-        self._stale.add("geometry")
         self._refresh(restart=True)
 
     def _on_tab(self, ev):
@@ -447,28 +512,70 @@ class Dashboard(pn.viewable.Viewer):
         self.controls["lsd"].extra.object = f"{sc.sided}-sided, per axis"
 
     # --- views -------------------------------------------------------------------------------
-    def _compute(self, view: str) -> curves.ViewData:
-        vd = curves.view_data(view, self.scenario, self.seed)
-        self._data[view] = vd
-        self._stale.discard(view)
-        return vd
-
     def _refresh(self, restart=True, url=True, defer=True):
+        """Compute the current view and card (off the loop when served) and show them."""
         v = self.view
-        self._stale = set(curves.VIEWS)
-        vd = self._compute(v)
-        self.pipes[v].send(vd)
-        self.view_note.object = safe.text(vd.note)
         self.csv_download.filename = f"linkacq-{v}.csv"
         self._then_restart = self._then_restart or restart
         self._then_url = self._then_url or url
+        gen = self._latest.next()
+        sc, seed = self.scenario, int(self.seed)
+        self._computing = True
+        if not self._served:  # no server (unit tests, notebooks): compute here
+            try:
+                out = compute.Outcome(True, compute.compute_view(sc.to_json(), v, seed))
+            except Exception as exc:  # noqa: BLE001 -- shown in the page like a served error
+                out = compute.Outcome(False, error=compute.error_message(exc))
+            self._apply_result(gen, v, sc, out, defer=False)
+            return
+        self._pool.submit(self._key, "app.compute:compute_view", (sc.to_json(), v, seed),
+                          partial(self._computed, gen, v, sc))
+        self._doc.add_timeout_callback(partial(self._in_doc, self._note_computing, gen),
+                                       COMPUTING_NOTE_MS)
+
+    def _computed(self, gen, view, sc, out: compute.Outcome):
+        """Called from a compute-pool thread: apply the result on the session's own loop."""
+        doc = self._doc
+        if doc.session_context is None or not self._latest.is_current(gen):
+            return  # session gone, or a newer change supersedes this result
+        with set_curdoc(doc):
+            pn.state.execute(partial(self._apply_result, gen, view, sc, out), schedule=True)
+
+    def _in_doc(self, fn, *args):
+        with set_curdoc(self._doc):
+            fn(*args)
+
+    def _note_computing(self, gen):
+        if self._computing and self._latest.is_current(gen):
+            self.view_note.object = "<i>computing…</i>"
+            self._update_card()
+
+    def _apply_result(self, gen, view, sc, out: compute.Outcome, defer=True):
+        """Show a computation's result if it is the latest request's (else drop it)."""
+        if not self._latest.is_current(gen):
+            return  # stale: a newer change is being computed
+        if not self._loaded:  # the browser is not ready yet (see _on_loaded)
+            self._pending = (gen, view, sc, out)
+            return
+        self._computing = False
+        self._result_sc = sc
+        if not out.ok:
+            self._error = out.error
+            self._data, self._scales, self._mc_pts = {}, {}, None
+            self.view_note.object = f"<b>Not computed:</b> {safe.text(out.error)}"
+        else:
+            self._error = ""
+            r = out.value
+            self._data = {view: r["vd"]}
+            self._scales, self._mc_pts = r["scales"], r["mc_points"]
+            self._show(view, r["vd"])
+            self.view_note.object = safe.text(r["vd"].note)
         if not (self._served and defer):
             self._after_refresh()
         elif not self._after_pending:
             # Bokeh sends a callback's changes when it returns: the curves go out now, on their
-            # own, and the rest (field notes, key-number card, URL, MC restart: ~40–100 ms of
-            # server time and more models to patch) follows on the next tick. Several moves
-            # before that tick share one.
+            # own, and the rest (field notes, key-number card, URL, MC restart: more models to
+            # patch) follows on the next tick. Several results before that tick share one.
             self._after_pending = True
             pn.state.execute(self._after_refresh_in_doc, schedule=True)
 
@@ -497,11 +604,17 @@ class Dashboard(pn.viewable.Viewer):
 
     # --- Monte Carlo -------------------------------------------------------------------------
     def mc_point_list(self) -> list[tuple[float, dict]]:
-        vd = self._data.get(self.view)
-        pts = curves.mc_points(self.view, self.scenario, vd) if self.view in curves.MC_VIEWS else []
-        return pts
+        """The MC sweep points of the latest result (computed with the view)."""
+        return list(self._mc_pts or [])
 
     def _restart_mc(self):
+        if not self._loaded or self._computing:
+            return  # starts once the browser is ready / with the result of the latest change
+        if self._mc_pts is None:  # the latest computation failed: no MC for it either
+            self.mc.cancel()
+            self.progress_text.object = "Monte Carlo not started: the view was not computed"
+            self._push_mc()
+            return
         if self.mc_unavailable or not self.mc_on.value:
             self.mc.cancel()
             self.progress_text.object = self.mc_unavailable or "Monte Carlo off"
@@ -550,8 +663,8 @@ class Dashboard(pn.viewable.Viewer):
         sweep = [r for r in res if r["label"] == "sweep"]
         self._mc_results = sweep
         self._mc_op = next((r for r in res if r["label"] == "op"), None)
-        if self.view in self.mc_pipes:
-            self.mc_pipes[self.view].send(sweep)
+        if self.view in curves.MC_VIEWS:
+            self._show_mc(self.view, sweep)
         done, total = self.mc.progress()
         self.progress.max = max(total, 1)
         self.progress.value = min(done, max(total, 1))
@@ -564,9 +677,16 @@ class Dashboard(pn.viewable.Viewer):
 
     # --- card, downloads ---------------------------------------------------------------------
     def _update_card(self):
-        sc = self.scenario
-        s = curves.scales(sc)
-        rows = [("P_fail (analytic, Eq. 6 at σ up to f_crit)", _sci(s.get("p_fail"))),
+        # the numbers of the latest result (computed off the loop with its view); a status row
+        # while a newer change is being computed or when the computation failed
+        sc = self._result_sc or self.scenario
+        s = self._scales
+        rows = []
+        if self._computing:
+            rows.append(("status", "computing…"))
+        elif self._error:
+            rows.append(("not computed", self._error))
+        rows += [("P_fail (analytic, Eq. 6 at σ up to f_crit)", _sci(s.get("p_fail"))),
                 ("required P_fail", _sci(sc.target_p_fail)),
                 ("verdict (analytic)", s.get("verdict", ""))]
         op = getattr(self, "_mc_op", None)
@@ -590,7 +710,10 @@ class Dashboard(pn.viewable.Viewer):
             "<style>td{padding:2px 12px;border-bottom:1px solid #eee}</style>")
 
     def _csv(self):
-        vd = self._data.get(self.view) or self._compute(self.view)
+        vd = self._data.get(self.view)
+        if vd is None:
+            return io.StringIO("# this view is not computed (yet): " + (self._error or "computing")
+                               + "\n")
         mc = self._mc_results if self.view in curves.MC_VIEWS else []
         return io.StringIO(appstate.export_csv(vd, mc))
 
@@ -605,8 +728,54 @@ class Dashboard(pn.viewable.Viewer):
 
     def _destroyed(self, session_context):
         self.mc.close()
+        if self._pool is not None:
+            self._pool.forget(self._key)
         self._mc_results = []
         self._release_js_callbacks(getattr(self, "_layout", None))
+
+
+def _patch_sweep(plot, vd: curves.ViewData) -> bool:
+    """Show ``vd`` in a live plot of :func:`app.plots.sweep_overlay` × ``mc_overlay`` by
+    updating its Bokeh models' data in place (see :func:`app.plots.sweep_sources`); False (and
+    nothing changed) if the plot does not have the expected layers."""
+    from bokeh.models import Span
+
+    want = plots.sweep_sources(vd)
+    subs = list(plot.subplots.values())
+    if len(subs) != len(want["layers"]) + 2:  # + the MC error bars and points
+        return False
+    todo = []
+    for sp, item in zip(subs, want["layers"]):
+        h = sp.handles
+        if item[0] == "span":
+            if not isinstance(h.get("glyph"), Span):
+                return False
+        elif h.get("source") is None or set(h["source"].data) != set(item[1]):
+            return False
+        todo.append((h, item))
+    for h, item in todo:
+        if item[0] == "span":
+            h["glyph"].update(location=item[1], line_alpha=item[2])
+        else:
+            h["source"].data = dict(item[1])
+            if item[0] == "scatter":
+                h["glyph"].size = item[2]
+    (x0, x1), (y0, y1) = want["x_range"], want["y_range"]
+    plot.state.x_range.update(start=x0, end=x1)
+    plot.state.y_range.update(start=y0, end=y1)
+    return True
+
+
+def _patch_mc(plot, view: str, points: list[dict]) -> bool:
+    """Show MC points in a live plot of a swept view (its last two layers), in place."""
+    cols = plots.mc_sources(view, points)
+    subs = list(plot.subplots.values())[-2:]
+    srcs = [sp.handles.get("source") for sp in subs]
+    if len(srcs) != 2 or any(s is None or set(s.data) != set(c) for s, c in zip(srcs, cols)):
+        return False
+    for s, c in zip(srcs, cols):
+        s.data = c
+    return True
 
 
 def create_app() -> pn.viewable.Viewable:

@@ -27,6 +27,8 @@ DASHED = {"drift + (beam outward)", "drift − (beam inward)", "uncorrelated win
           "correlated tracks (approximation)"}
 X_DIMS = {"rms": "sigma", "fcut": "f", "gamma": "gamma"}
 MC_COLOR = "#000000"
+#: Marker size of the operating point (0 = hidden: no finite operating point).
+OP_SIZE = 14
 #: Data interface of the elements redrawn on every input change: plain columns. HoloViews would
 #: otherwise build a pandas DataFrame per element (about a third of a redraw's server time).
 COLUMNS = ["dictionary"]
@@ -55,48 +57,108 @@ def _ylim(vd: ViewData):
     return (min(lo, 1e-4), 1.5)
 
 
-def sweep_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
-    """Views 1–3: analytic curves, vertical marks, required-P line, operating point (log y)."""
+def sweep_layers(vd: ViewData) -> dict:
+    """The data of every layer of :func:`sweep_overlay`, in its order (plain numpy, no HoloViews).
+
+    ``{"x_range", "y_range", "xdim", "layers"}``; each layer a dict with ``kind`` (``Curve``,
+    ``VLine``, ``HLine``, ``Labels``, ``Scatter``) and its values. Shared by the builder and by
+    :func:`sweep_sources`, which patches a live Bokeh plot with the same numbers.
+    """
     x_any = next(iter(vd.curves.values()))[0] if vd.curves else np.array([1.0])
     x_lo, x_hi = float(np.nanmin(x_any)), float(np.nanmax(x_any))
     ylim = _ylim(vd)
-    # ranges travel with the dimensions, so they survive composition with the MC overlay
-    xdim = hv.Dimension(X_DIMS.get(vd.view, "x"), label=vd.x_label, range=(x_lo, x_hi))
-    ydim = hv.Dimension("P_fail", label=vd.y_label, range=ylim)
     layers = []
     for name, (x, y) in vd.curves.items():
-        y = np.clip(np.asarray(y, float), P_FLOOR, 1.0)
-        layers.append(hv.Curve((np.asarray(x, float), y), xdim, ydim, label=name,
-                               datatype=COLUMNS).opts(
-            backend=backend, **_line(backend, COLORS.get(name, "#777777"), name in DASHED)))
+        layers.append(dict(kind="Curve", name=name, x=np.asarray(x, float),
+                           y=np.clip(np.asarray(y, float), P_FLOOR, 1.0)))
     texts_x, texts = [], []
     for name, xv in vd.vlines.items():
         ok = xv is not None and math.isfinite(xv) and x_lo <= xv <= x_hi
         xv = _finite(xv, x_lo) if ok else x_lo
-        layers.append(hv.VLine(xv, kdims=[xdim, ydim]).opts(
-            backend=backend, alpha=1.0 if ok else 0.0, **_mark(backend, "#555555")))
+        layers.append(dict(kind="VLine", name=name, x=xv, alpha=1.0 if ok else 0.0))
         texts_x.append(xv)
         texts.append(name if ok else "")
     for name, yv in vd.hlines.items():
-        layers.append(hv.HLine(_finite(yv, ylim[0]), kdims=[xdim, ydim]).opts(
-            backend=backend, **_mark(backend, "#AA3377")))
+        layers.append(dict(kind="HLine", name=name, y=_finite(yv, ylim[0])))
     # successive marks (in x order) alternate between two heights: close marks (f_min of 1 and
     # 2 dof, f_crit next to f_ny) would otherwise print their names over each other
     rank = np.argsort(np.argsort(texts_x, kind="stable"))
     texts_y = [ylim[1] * (0.6 if r % 2 == 0 else 0.15) for r in rank]
-    labels = hv.Labels((texts_x, texts_y, texts), [xdim, ydim], "text", datatype=COLUMNS)
-    layers.append(labels.opts(backend=backend, text_color="#555555") if backend == "bokeh"
-                  else labels)
+    layers.append(dict(kind="Labels", x=texts_x, y=texts_y, text=texts))
     px, py = vd.points.get("operating point", (float("nan"), float("nan")))
     ok = math.isfinite(px) and math.isfinite(py)
-    pts = hv.Scatter(([px if ok else x_lo], [max(py, P_FLOOR) if ok else ylim[0]]), xdim, ydim,
-                     label="operating point", datatype=COLUMNS)
-    if backend == "bokeh":
-        pts = pts.opts(color="#AA3377", marker="diamond", size=14 if ok else 0, backend=backend)
-    else:
-        pts = pts.opts(color="#AA3377", marker="D", s=60 if ok else 0, backend=backend)
-    layers.append(pts)
+    layers.append(dict(kind="Scatter", name="operating point", x=[px if ok else x_lo],
+                       y=[max(py, P_FLOOR) if ok else ylim[0]], visible=ok))
+    return {"x_range": (x_lo, x_hi), "y_range": ylim, "xdim": X_DIMS.get(vd.view, "x"),
+            "layers": layers}
+
+
+def sweep_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
+    """Views 1–3: analytic curves, vertical marks, required-P line, operating point (log y)."""
+    d = sweep_layers(vd)
+    # ranges travel with the dimensions, so they survive composition with the MC overlay
+    xdim = hv.Dimension(d["xdim"], label=vd.x_label, range=d["x_range"])
+    ydim = hv.Dimension("P_fail", label=vd.y_label, range=d["y_range"])
+    layers = []
+    for ly in d["layers"]:
+        kind = ly["kind"]
+        if kind == "Curve":
+            name = ly["name"]
+            layers.append(hv.Curve((ly["x"], ly["y"]), xdim, ydim, label=name,
+                                   datatype=COLUMNS).opts(
+                backend=backend, **_line(backend, COLORS.get(name, "#777777"), name in DASHED)))
+        elif kind == "VLine":
+            layers.append(hv.VLine(ly["x"], kdims=[xdim, ydim]).opts(
+                backend=backend, alpha=ly["alpha"], **_mark(backend, "#555555")))
+        elif kind == "HLine":
+            layers.append(hv.HLine(ly["y"], kdims=[xdim, ydim]).opts(
+                backend=backend, **_mark(backend, "#AA3377")))
+        elif kind == "Labels":
+            labels = hv.Labels((ly["x"], ly["y"], ly["text"]), [xdim, ydim], "text",
+                               datatype=COLUMNS)
+            layers.append(labels.opts(backend=backend, text_color="#555555")
+                          if backend == "bokeh" else labels)
+        else:
+            pts = hv.Scatter((ly["x"], ly["y"]), xdim, ydim, label=ly["name"], datatype=COLUMNS)
+            if backend == "bokeh":
+                pts = pts.opts(color="#AA3377", marker="diamond",
+                               size=OP_SIZE if ly["visible"] else 0, backend=backend)
+            else:
+                pts = pts.opts(color="#AA3377", marker="D", s=60 if ly["visible"] else 0,
+                               backend=backend)
+            layers.append(pts)
     return hv.Overlay(layers).opts(backend=backend, **sweep_plot_opts(vd.view, backend))
+
+
+def sweep_sources(vd: ViewData) -> dict:
+    """What a live Bokeh plot of :func:`sweep_overlay` needs to show ``vd`` (bokeh backend).
+
+    ``{"x_range", "y_range", "layers"}``, one entry per layer in overlay order: ``("source",
+    columns)`` for a glyph's ColumnDataSource (columns named by the dimensions, as HoloViews
+    names them), ``("span", location, alpha)`` for a VLine/HLine, ``("scatter", columns,
+    size)`` for the operating point. Updating the data sources with these instead of
+    rebuilding HoloViews elements keeps a redraw to a few milliseconds of server time.
+    """
+    d = sweep_layers(vd)
+    xn = d["xdim"]
+    out = []
+    for ly in d["layers"]:
+        kind = ly["kind"]
+        if kind == "Curve":
+            out.append(("source", {xn: ly["x"], "P_fail": ly["y"]}))
+        elif kind == "VLine":
+            out.append(("span", ly["x"], ly["alpha"]))
+        elif kind == "HLine":
+            out.append(("span", ly["y"], 1.0))
+        elif kind == "Labels":
+            out.append(("source", {xn: np.asarray(ly["x"], float),
+                                   "P_fail": np.asarray(ly["y"], float),
+                                   "text": np.asarray(ly["text"], dtype=object)}))
+        else:
+            out.append(("scatter", {xn: np.asarray(ly["x"], float),
+                                    "P_fail": np.asarray(ly["y"], float)},
+                        OP_SIZE if ly["visible"] else 0))
+    return {"x_range": d["x_range"], "y_range": d["y_range"], "layers": out}
 
 
 def sweep_plot_opts(view: str, backend: str = "bokeh") -> dict:
@@ -109,14 +171,8 @@ def sweep_plot_opts(view: str, backend: str = "bokeh") -> dict:
     return common
 
 
-def mc_overlay(view: str, points: list[dict], backend: str = "bokeh") -> hv.Overlay:
-    """Monte Carlo points with 95 % intervals.
-
-    ``points``: dicts with ``x``, ``p_fail``, ``ci_low``, ``ci_high`` (fractions), ``trials``.
-    Points with zero failures are drawn at their upper bound / 3 with the bar up to the bound.
-    """
-    xdim = hv.Dimension(X_DIMS.get(view, "x"))
-    ydim = hv.Dimension("P_fail")
+def mc_columns(points: list[dict]) -> dict:
+    """Arrays of :func:`mc_overlay` (x, y, yerrneg, yerrpos, trials) from its point dicts."""
     x = np.array([p["x"] for p in points], float)
     p = np.array([p["p_fail"] for p in points], float)
     lo = np.array([p_["ci_low"] for p_ in points], float)
@@ -126,6 +182,19 @@ def mc_overlay(view: str, points: list[dict], backend: str = "bokeh") -> hv.Over
     y = np.maximum(y, P_FLOOR)
     neg = np.maximum(y - np.maximum(lo, P_FLOOR), 0.0)
     pos = np.maximum(hi - y, 0.0)
+    return {"x": x, "y": y, "neg": neg, "pos": pos, "trials": n}
+
+
+def mc_overlay(view: str, points: list[dict], backend: str = "bokeh") -> hv.Overlay:
+    """Monte Carlo points with 95 % intervals.
+
+    ``points``: dicts with ``x``, ``p_fail``, ``ci_low``, ``ci_high`` (fractions), ``trials``.
+    Points with zero failures are drawn at their upper bound / 3 with the bar up to the bound.
+    """
+    xdim = hv.Dimension(X_DIMS.get(view, "x"))
+    ydim = hv.Dimension("P_fail")
+    c = mc_columns(points)
+    x, y, neg, pos, n = c["x"], c["y"], c["neg"], c["pos"], c["trials"]
     bars = hv.ErrorBars((x, y, neg, pos), xdim, [ydim, "yerrneg", "yerrpos"], label="Monte Carlo",
                         datatype=COLUMNS)
     sc = hv.Scatter((x, y, n), xdim, [ydim, "trials"], label="Monte Carlo", datatype=COLUMNS)
@@ -136,6 +205,15 @@ def mc_overlay(view: str, points: list[dict], backend: str = "bokeh") -> hv.Over
         bars = bars.opts(color=MC_COLOR, backend=backend)
         sc = sc.opts(color=MC_COLOR, s=25, backend=backend)
     return hv.Overlay([bars, sc])
+
+
+def mc_sources(view: str, points: list[dict]) -> list[dict]:
+    """Columns of the two data sources of :func:`mc_overlay` in a live Bokeh plot: the error
+    bars' Whisker (base, lower, upper) and the points' Scatter (x, P_fail, trials)."""
+    c = mc_columns(points)
+    xn = X_DIMS.get(view, "x")
+    return [{"base": c["x"], "lower": c["y"] - c["neg"], "upper": c["y"] + c["pos"]},
+            {xn: c["x"], "P_fail": c["y"], "trials": c["trials"]}]
 
 
 def geometry_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
