@@ -19,7 +19,6 @@ import holoviews as hv
 import numpy as np
 import panel as pn
 import param
-from holoviews.core.spaces import get_nested_dmaps
 from panel.io.state import set_curdoc
 
 from linkacq import spectra
@@ -343,7 +342,7 @@ class Dashboard(pn.viewable.Viewer):
             mc = hv.DynamicMap(lambda v=v: plots.mc_overlay(v, self._mc_shown[v]),
                                streams=[self._mc_redraw[v]])
             obj = (dm * mc).opts(**plots.sweep_plot_opts(v))
-            self._dmaps[v] = get_nested_dmaps(obj)
+            self._dmaps[v] = [dm, mc]  # reset after a patch (their callers re-read them)
             panes[v] = pn.pane.HoloViews(obj, sizing_mode="stretch_width", min_height=420,
                                          css_classes=[f"plot-{v}"])
         geo = hv.DynamicMap(lambda: plots.geometry_overlay(shown["geometry"]),
