@@ -48,6 +48,8 @@ log = logging.getLogger("linkacq.app")
 QUICK_S = 0.5
 DEFAULT_WORKERS = 2
 DEFAULT_BUDGET_S = 20.0
+#: Nice increment of the general slots' worker processes (the quick slot's stays at 0).
+GENERAL_NICE = 5
 
 
 # --------------------------------------------------------------------------------------------
@@ -112,17 +114,26 @@ def _worker_main() -> None:
     from linkacq.montecarlo import watch_parent
 
     watch_parent(os.getppid())
+    nice = int(os.environ.get("LINKACQ_COMPUTE_NICE", "0") or 0)
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError:
+            pass
+    import app.curves  # noqa: F401 -- imported before the first job, not during it
     while True:
         try:
             job_id, path, args = pickle.load(inp)
         except (EOFError, OSError):
             return
+        t0 = time.monotonic()
         try:
             reply = (job_id, True, _resolve(path)(*args))
         except Exception as exc:  # noqa: BLE001 -- every failure becomes a message
             if not _expected(exc):
                 log.exception("dashboard computation failed")
             reply = (job_id, False, error_message(exc))
+        reply += (time.monotonic() - t0,)
         try:
             pickle.dump(reply, out)
             out.flush()
@@ -161,8 +172,9 @@ class _Job:
 class _Worker:
     """One worker process, started on first use and again after a kill."""
 
-    def __init__(self, env: dict):
-        self._env = env
+    def __init__(self, env: dict, nice: int = 0):
+        self._env = {**env, "LINKACQ_COMPUTE_NICE": str(nice)}
+        self._lock = threading.Lock()  # warm_up's thread and the slot's may both start it
         self.proc: subprocess.Popen | None = None
 
     def _start(self):
@@ -170,11 +182,13 @@ class _Worker:
                                      stdout=subprocess.PIPE, env=self._env, bufsize=-1)
 
     def ensure(self):
-        if self.proc is None or self.proc.poll() is not None:
-            self._start()
+        with self._lock:
+            if self.proc is None or self.proc.poll() is not None:
+                self._start()
 
     def run(self, job_id: int, path: str, args: tuple, budget: float):
-        """(ok, value-or-message); kills the process when ``budget`` [s] runs out."""
+        """(ok, value-or-message, seconds of work in the worker); kills the process when
+        ``budget`` [s] runs out (the budget starts once the worker is up)."""
         self.ensure()
         p = self.proc
         try:
@@ -185,21 +199,22 @@ class _Worker:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     self.kill()
-                    return False, None
+                    return False, None, budget
                 ready, _, _ = select.select([p.stdout], [], [], min(left, 1.0))
                 if ready:
-                    rid, ok, value = pickle.load(p.stdout)
+                    rid, ok, value, seconds = pickle.load(p.stdout)
                     if rid == job_id:
-                        return ok, value
+                        return ok, value, seconds
                 elif p.poll() is not None:
                     raise EOFError(f"worker exited with {p.returncode}")
         except (EOFError, OSError, pickle.UnpicklingError) as exc:
             log.warning("dashboard worker lost: %s", exc)
             self.kill()
-            return False, "the computation's worker process stopped unexpectedly"
+            return False, "the computation's worker process stopped unexpectedly", 0.0
 
     def kill(self):
-        p, self.proc = self.proc, None
+        with self._lock:
+            p, self.proc = self.proc, None
         if p is not None and p.poll() is None:
             p.kill()
         if p is not None:
@@ -242,9 +257,13 @@ class ComputePool:
         self._running: set = set()  # keys with a job in a worker
         self._last: dict[Any, float] = {}  # key -> seconds of its last job (a weak hint)
         self._closed = False
+        self._warm = False
         self._ids = 0
         env = _worker_env()
-        self._slots = [(_Worker(env), False) for _ in range(max(1, int(workers)))]
+        # general slots run at a lower priority than the quick one: on a loaded machine a light
+        # session's job gets the CPU before the heavy ones (the server itself stays at 0)
+        self._slots = [(_Worker(env, nice=GENERAL_NICE), False)
+                       for _ in range(max(1, int(workers)))]
         if quick:
             self._slots.append((_Worker(env), True))
         self._threads = [threading.Thread(target=self._serve, args=(w, q), daemon=True,
@@ -272,6 +291,9 @@ class ComputePool:
 
     def warm_up(self) -> None:
         """Start the worker processes now (in the background), not on the first job."""
+        if self._warm:
+            return
+        self._warm = True
         for w, _ in self._slots:
             threading.Thread(target=w.ensure, daemon=True).start()
 
@@ -315,9 +337,7 @@ class ComputePool:
                     return
                 self._ids += 1
                 job_id = self._ids
-            t0 = time.monotonic()
-            ok, value = worker.run(job_id, job.path, job.args, self.budget_s)
-            dt = time.monotonic() - t0
+            ok, value, dt = worker.run(job_id, job.path, job.args, self.budget_s)
             if ok:
                 out = Outcome(True, value, seconds=dt)
             elif value is None:
@@ -328,7 +348,7 @@ class ComputePool:
             with self._cond:
                 self._running.discard(job.key)
                 if not self._closed:
-                    self._last[job.key] = dt
+                    self._last[job.key] = dt  # work only: a worker's start-up does not count
                 self._cond.notify_all()
             try:
                 job.callback(out)

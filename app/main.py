@@ -792,4 +792,5 @@ def create_app() -> pn.viewable.Viewable:
 
 if __name__.startswith("bokeh_app") or __name__ == "__main__":
     scheduler.get_scheduler().warm_up()
+    compute.get_pool().warm_up()
     create_app().servable(title="linkacq")

@@ -291,8 +291,11 @@ def beam_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
     kd = [hv.Dimension("y", label=vd.x_label), hv.Dimension("x", label=vd.y_label)]
     image = hv.Image((y, x, img), kd, hv.Dimension("I", label="I/I₀"))
     edges = vd.extra["window_edges"]
-    ex = [np.array([[e, x[0]], [e, x[-1]]]) for e in edges]
-    edge_path = hv.Path(ex, kd, label="window edges")
+    # one path with NaN breaks, not one path per edge: a passage can have thousands of windows
+    # (a Path of that many sub-paths takes seconds to draw)
+    e = np.asarray(edges, float)
+    ex = np.column_stack([np.repeat(e, 3), np.tile([x[0], x[-1], np.nan], e.size)])
+    edge_path = hv.Path([ex], kd, label="window edges")
     up = hv.Curve(vd.curves["+R_d(n)"], kd[0], kd[1], label="R_d(n)")
     dn = hv.Curve(vd.curves["−R_d(n)"], kd[0], kd[1], label="R_d(n)")
     if backend == "bokeh":
