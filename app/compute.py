@@ -381,6 +381,27 @@ class Latest:
 
 _POOL: ComputePool | None = None
 _POOL_LOCK = threading.Lock()
+_BACKGROUND = None
+
+
+def in_background(fn: Callable, *args) -> None:
+    """Run ``fn(*args)`` on the server's one background thread, in submission order (for calls
+    that may wait on another thread's lock, e.g. restarting a session's Monte Carlo: not on
+    the event loop). Exceptions are logged."""
+    global _BACKGROUND
+    with _POOL_LOCK:
+        if _BACKGROUND is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            _BACKGROUND = ThreadPoolExecutor(1, thread_name_prefix="linkacq-background")
+
+    def call():
+        try:
+            fn(*args)
+        except Exception:  # noqa: BLE001
+            log.exception("background call failed")
+
+    _BACKGROUND.submit(call)
 
 
 def get_pool() -> ComputePool:

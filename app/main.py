@@ -610,20 +610,29 @@ class Dashboard(pn.viewable.Viewer):
         if not self._loaded or self._computing:
             return  # starts once the browser is ready / with the result of the latest change
         if self._mc_pts is None:  # the latest computation failed: no MC for it either
-            self.mc.cancel()
+            self._mc_call(self.mc.cancel)
             self.progress_text.object = "Monte Carlo not started: the view was not computed"
-            self._push_mc()
+            self._mc_call(self._mc_updated)  # shows the cancelled state
             return
         if self.mc_unavailable or not self.mc_on.value:
-            self.mc.cancel()
+            self._mc_call(self.mc.cancel)
             self.progress_text.object = self.mc_unavailable or "Monte Carlo off"
-            self._push_mc()
+            self._mc_call(self._mc_updated)  # shows the cancelled state
             return
         pts = self.mc_point_list()
         labels = ["sweep"] * len(pts)
         pts.append((float("nan"), self.scenario.to_spec()))
         labels.append("op")
-        self.mc.start(pts, int(self.trials.value), int(self.seed), labels=labels)
+        self._mc_call(partial(self.mc.start, labels=labels), pts, int(self.trials.value),
+                      int(self.seed))
+
+    def _mc_call(self, fn, *args):
+        """Start / cancel this session's MC: served, off the loop (the scheduler's lock may be
+        busy) and in order; else here."""
+        if self._served:
+            compute.in_background(fn, *args)
+        else:
+            fn(*args)
 
     def _mc_updated(self):
         """Called from the scheduler's thread: push to the browser on the session's own loop."""
