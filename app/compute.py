@@ -258,6 +258,7 @@ class ComputePool:
         self._last: dict[Any, float] = {}  # key -> seconds of its last job (a weak hint)
         self._closed = False
         self._warm = False
+        self._quick_idle = False  # the quick slot waits for a job
         self._ids = 0
         env = _worker_env()
         # general slots run at a lower priority than the quick one: on a loaded machine a light
@@ -316,11 +317,15 @@ class ComputePool:
     # -- slots -------------------------------------------------------------------------------
     def _take(self, quick_only: bool) -> _Job | None:
         """The oldest queued job whose session has nothing running (quick slot: and whose last
-        job was quick); None if there is none."""
+        job was quick; a general slot leaves such a job to the quick slot while that is idle);
+        None if there is none."""
         for key, job in self._queue.items():
             if key in self._running:
                 continue
-            if quick_only and self._last.get(key, float("inf")) > QUICK_S:
+            quick = self._last.get(key, float("inf")) <= QUICK_S
+            if quick_only and not quick:
+                continue
+            if not quick_only and quick and self._quick_idle:
                 continue
             del self._queue[key]
             self._running.add(key)
@@ -332,7 +337,11 @@ class ComputePool:
             with self._cond:
                 job = None
                 while not self._closed and (job := self._take(quick_only)) is None:
+                    if quick_only:
+                        self._quick_idle = True
                     self._cond.wait()
+                if quick_only:
+                    self._quick_idle = False
                 if self._closed:
                     return
                 self._ids += 1

@@ -761,11 +761,12 @@ def _patch_sweep(plot, vd: curves.ViewData) -> bool:
         elif h.get("source") is None or set(h["source"].data) != set(item[1]):
             return False
         todo.append((h, item))
-    for h, item in todo:
+    for h, item in todo:  # Bokeh sends a property only when its value changes
         if item[0] == "span":
             h["glyph"].update(location=item[1], line_alpha=item[2])
         else:
-            h["source"].data = dict(item[1])
+            if not _same_columns(h["source"].data, item[1]):
+                h["source"].data = dict(item[1])
             if item[0] == "scatter":
                 h["glyph"].size = item[2]
     (x0, x1), (y0, y1) = want["x_range"], want["y_range"]
@@ -782,7 +783,22 @@ def _patch_mc(plot, view: str, points: list[dict]) -> bool:
     if len(srcs) != 2 or any(s is None or set(s.data) != set(c) for s, c in zip(srcs, cols)):
         return False
     for s, c in zip(srcs, cols):
-        s.data = c
+        if not _same_columns(s.data, c):
+            s.data = c
+    return True
+
+
+def _same_columns(old: dict, new: dict) -> bool:
+    """Whether a data source already holds these columns (NaN equal to NaN)."""
+    for k, v in new.items():
+        a, b = np.asarray(old.get(k, ())), np.asarray(v)
+        if a.shape != b.shape:
+            return False
+        if b.dtype.kind == "f" and a.dtype.kind == "f":
+            if not np.array_equal(a, b, equal_nan=True):
+                return False
+        elif not np.array_equal(a, b):
+            return False
     return True
 
 
