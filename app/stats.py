@@ -19,6 +19,10 @@ def snapshot() -> dict:
     s = scheduler.get_scheduler().stats()
     s["dashboards"] = len(scheduler.LIVE_DASHBOARDS)
     s["threads"] = threading.active_count()
+    from app import compute
+
+    if compute._POOL is not None:  # the dashboards' off-loop computations (app.compute)
+        s.update(compute._POOL.stats())
     from panel.links import Callback
 
     # sources in Panel's class-wide JS-callback registry (each session adds its own; see
