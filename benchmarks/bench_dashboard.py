@@ -1,7 +1,8 @@
 """Dashboard latency in headless Chromium: prints the figures, asserts nothing.
 
 1. slider → analytic curves redrawn: time from setting the track-pitch slider's Bokeh model in
-   the page to the next change of the curve data sources plus one animation frame (target ≤ 200 ms);
+   the page to the next change of the curve data sources plus one animation frame (target: median
+   ≤ 100 ms, p90 ≤ 150 ms, issue #12);
 2. preset M1 → first Monte Carlo points visible (target ≤ 3 s).
 
     python benchmarks/bench_dashboard.py [--n 20] [--mc fake|linkacq.montecarlo:run] [--server-log F]
@@ -82,7 +83,7 @@ def main():
             ok = [t for t in times if t >= 0]
             print(f"slider → curves redrawn (Chromium, {len(ok)}/{len(times)} samples): "
                   f"median {statistics.median(ok):.0f} ms, p90 {sorted(ok)[int(0.9 * (len(ok) - 1))]:.0f} ms,"
-                  f" max {max(ok):.0f} ms (target ≤ 200 ms)")
+                  f" max {max(ok):.0f} ms (target: median ≤ 100 ms, p90 ≤ 150 ms)")
             # first MC points after a change on M1
             firsts = []
             for v in (150, 190, 170):

@@ -3,9 +3,9 @@
 1. sessions: ``--sessions`` (20) tabs opened (until their curves are drawn) and closed, one after
    the other; the server's RSS before (after one warm-up tab) and after, once Bokeh has
    discarded the closed sessions (goal: within 10 %);
-2. load: ``--n`` (10) concurrent browser contexts on one served app, each moving the track-pitch
-   slider ``--moves`` times (Monte Carlo on, the real engine unless ``--mc fake``), with a pause
-   of 0.3–0.6 s between moves: p50 / p95 / max of slider → curves redrawn (the next change of
+2. load: ``--n`` (10) browser contexts on one served app, opened one after the other, then all
+   at once moving the track-pitch slider ``--moves`` times (Monte Carlo on, the real engine
+   unless ``--mc fake``), with a pause of 0.3–0.6 s between moves: p50 / p95 / max of slider → curves redrawn (the next change of
    the page's curve data sources plus one animation frame), and the error count (a redraw not
    seen within 10 s, a page error, a console error);
 3. ``/liveness`` answer times during both phases (p50 / p95 / max; goal ≤ 200 ms).
@@ -134,7 +134,7 @@ async def _open(ctx, url, errors):
     pg = await ctx.new_page()
     pg.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
     pg.on("console", lambda m: errors.append(f"console: {m.text}") if m.type == "error" else None)
-    await pg.goto(url)
+    await pg.goto(url, timeout=120_000)
     await pg.wait_for_function(CURVES_READY, timeout=120_000)
     return pg
 
@@ -161,11 +161,8 @@ async def sessions_phase(browser, base, pid, n, deadline):
         print("   ", e[:200])
 
 
-async def _mover(ctx, base, moves, times, errors, deadline, rnd):
-    try:
-        pg = await _open(ctx, base + "/main?preset=M1", errors)
-    except Exception as exc:  # noqa: BLE001 -- counted, the run goes on
-        errors.append(f"open: {exc}")
+async def _mover(pg, moves, times, errors, deadline, rnd):
+    if pg is None:
         return
     await pg.evaluate("() => { window.__pitch = 203 }")
     for i in range(moves):
@@ -185,22 +182,32 @@ async def _mover(ctx, base, moves, times, errors, deadline, rnd):
     await pg.close()
 
 
-async def load_phase(browser, base, n, moves, deadline):
+async def load_phase(browser, base, n, moves, deadline, live):
     times, errors = [], []
     ctxs = [await browser.new_context() for _ in range(n)]
+    pages = []
+    for c in ctxs:  # opened one after the other (building a page is not what is measured)
+        try:
+            pages.append(await _open(c, base + "/main?preset=M1", errors))
+        except Exception as exc:  # noqa: BLE001 -- counted, the run goes on
+            errors.append(f"open: {exc}")
+            pages.append(None)
+    live.report(f"opening {n} sessions")
+    live.times = []
     rnd = random.Random(1)
     t0 = time.monotonic()
-    await asyncio.gather(*[_mover(c, base, moves, times, errors, deadline,
-                                  random.Random(rnd.random())) for c in ctxs])
+    await asyncio.gather(*[_mover(pg, moves, times, errors, deadline,
+                                  random.Random(rnd.random())) for pg in pages])
     wall = time.monotonic() - t0
     for c in ctxs:
         await c.close()
-    print(f"load: {n} concurrent sessions × {moves} slider moves (MC on), {wall:.0f} s: "
+    print(f"load: {n} concurrent sessions × {moves} slider moves (MC on), {wall:.0f} s of moves: "
           f"{len(times)} redraws, p50 {_pct(times, 0.5):.0f} ms, p95 {_pct(times, 0.95):.0f} ms, "
           f"max {max(times, default=float('nan')):.0f} ms; errors {len(errors)} "
           "(goal p95 ≤ 300 ms, 0 errors)")
     for e in errors[:5]:
         print("   ", e[:200])
+    live.report("the slider moves")
 
 
 async def run(a, base, pid):
@@ -218,8 +225,7 @@ async def run(a, base, pid):
             live.report("the sessions phase")
             live.times = []
         if a.n:
-            await load_phase(browser, base, a.n, a.moves, deadline)
-            live.report("the load phase")
+            await load_phase(browser, base, a.n, a.moves, deadline, live)
         live.stop.set()
         await browser.close()
 
