@@ -25,9 +25,12 @@ pytestmark = pytest.mark.browser
 #: cost model: 4.6 s, 3.5 s + 1.8 s, 4.6 s; T_int small = many windows per passage). The
 #: cost model's default limit refuses them (its limit is "a few seconds"); the test server
 #: raises it (LINKACQ_MAX_WORK), as an operator of a bigger machine would, so that they run.
+#: Swept views: their results are patched into the plots in milliseconds. (The geometry,
+#: spectrum and beam views are still redrawn by HoloViews on the loop when their result comes:
+#: ~0.5 s for a beam view of 2,000 windows on a loaded machine.)
 HEAVY = ["/main?integration_time=0.002",
          "/main?view=fcut&integration_time=0.003",
-         "/main?view=beam&integration_time=0.002"]
+         "/main?view=gamma&integration_time=0.002"]
 #: An answer of /liveness slower than this [s] means the event loop was held.
 LIVENESS_BOUND_S = 1.0
 
