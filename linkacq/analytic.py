@@ -261,6 +261,9 @@ def window_radii(detection_radius, waist, scan_speed, integration_time, n_window
     ndarray
         ``n_windows`` radii [µrad] (0.0 for windows that cannot detect).
     """
+    from . import cost
+
+    cost.check(cost.window_radii_estimate(int(n_windows)))
     if e_crit is None:
         e_crit = critical_energy(detection_radius, waist, scan_speed, integration_time)
     n = np.arange(1, int(n_windows) + 1)
@@ -811,6 +814,12 @@ def p_fail(sigma, detection_radius, pitch, n_tracks=None, drift_per_rev=0.0, n_w
     if not d > 0.0:
         raise ValueError(f"drift_per_rev = {drift_per_rev:g} µrad makes the effective pitch "
                          f"D_t' = {d:g} µrad non-positive: allowed > {-float(pitch):g} µrad")
+    from . import cost
+
+    if window_radii is None and int(n_windows) > 1:  # before the radii exist
+        nw = int(n_windows)  # windows tiling the passage: y_int = 2R_d/n, w = R_d, γ = 1
+        u = cost.detecting_windows(rd, rd, 1.0, 2.0 * rd / nw, n_max=-(-nw // 2))
+        cost.check_p_fail(sig.size, nw, max(u, 1), n_tracks or 2, d, n_positive=2 * u)
     if window_radii is not None:
         radii = np.atleast_1d(np.asarray(window_radii, dtype=float))
     elif int(n_windows) > 1:
@@ -819,6 +828,9 @@ def p_fail(sigma, detection_radius, pitch, n_tracks=None, drift_per_rev=0.0, n_w
         radii = paired_window_radii(one_side, nw)
     else:
         radii = np.array([rd])
+    # the count the product uses: the declared one, or the explicit part of the automatic one
+    k_used = n_tracks or max(2, track_sum(sig, radii, d, tol)[0])
+    cost.check_p_fail(sig.size, radii.size, None, k_used, d, radii)
     flat = sig.ravel()
     if n_tracks:
         out = _p_fail_radii(flat, radii, d, n_tracks)
@@ -1307,6 +1319,11 @@ def scenario_p_fail(scenario, sigma, n_windows=1):
     ``D_t + drift_per_rev`` (Eq. 7) and ``scenario.analytic_tracks`` (0 = automatic).  With
     ``n_windows > 1`` it is the uncorrelated-window asymptote (:func:`window_product_p_fail`).
     """
+    from . import cost
+
+    sig = np.asarray(sigma, dtype=float)
+    cost.check_analytic(scenario, n_sigma=sig.size,
+                        sigma_max=float(np.max(sig)) if sig.size else 0.0, n_windows=n_windows)
     n_tracks = scenario.analytic_tracks or None
     if int(n_windows) > 1:
         return window_product_p_fail(sigma, scenario.detection_radius, scenario.track_pitch,
@@ -1401,7 +1418,10 @@ def scales(scenario) -> dict:
     * ``mean_acquisition_time`` = 2π σ_uc²/(γ D_t') (:func:`mean_acquisition_time`).
     * ``verdict``: one sentence — meets the target or not, why, and what would (:func:`verdict`).
     """
+    from . import cost
+
     sc = scenario
+    cost.check_scales(sc)
     spec = sc.spectrum()
     if spec is not None and not float(spec.variance()) > 0.0:
         spec = None

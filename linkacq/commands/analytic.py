@@ -15,7 +15,9 @@ from __future__ import annotations
 import argparse
 import math
 
-from .. import analytic
+import numpy as np
+
+from .. import analytic, cost
 from ..cli import CLIError as _CLIError
 from ..cli import add_scenario_arguments, emit, scenario_from_args
 from ..scenario import ScenarioError
@@ -34,6 +36,9 @@ class AnalyticInputError(_CLIError, ScenarioError):
 
 
 CLIError = AnalyticInputError
+
+#: Window radii printed by ``analytic --windows W`` (the list is cut beyond, with a note).
+WINDOW_RADII_SHOWN = 1000
 
 
 def parse_sigma_list(text: str) -> list[float]:
@@ -129,6 +134,9 @@ def _run_analytic(args) -> int:
         sigma_source = "--sigma"
     if windows == "auto":
         windows = analytic.n_windows_in_passage(rd, sc.scan_speed, sc.integration_time)
+    cost.check_analytic(sc, n_sigma=len(sigmas) if sigmas else 1,
+                        sigma_max=max(sigmas) if sigmas else sigma_in, n_windows=windows,
+                        windows_flag="--windows" if args.windows not in (None, "auto") else None)
     p = _library(analytic.scenario_p_fail, sc, sigma_in, n_windows=windows)
     # the count p_fail used: the declared one, or the automatic one (largest σ, R_d(1) decide;
     # σ ≫ D_t' take all tracks in the Poisson-summed form)
@@ -151,7 +159,11 @@ def _run_analytic(args) -> int:
         one_side = analytic.window_radii(sc.detection_radius, sc.waist, sc.scan_speed,
                                          sc.integration_time, (windows + 1) // 2,
                                          e_crit=analytic.scenario_e_crit(sc))
-        result["window_radii"] = analytic.paired_window_radii(one_side, windows).tolist()
+        radii = analytic.paired_window_radii(one_side, windows)
+        result["window_radii"] = radii[:WINDOW_RADII_SHOWN].tolist()
+        if windows > WINDOW_RADII_SHOWN:
+            result["window_radii_note"] = (f"the first {WINDOW_RADII_SHOWN} of {windows:,} "
+                                           f"windows; {int(np.count_nonzero(radii))} can detect")
         result["model"] = "uncorrelated-window asymptote (Sec. 4.2, Eq. 13)"
     else:
         result["model"] = "Eq. 6 (fully correlated windows)"
