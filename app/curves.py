@@ -17,7 +17,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from linkacq import analytic
+from linkacq import analytic, cost
 from linkacq.scenario import Scenario
 
 #: Views whose x axis is a scenario parameter that Monte Carlo can sweep.
@@ -105,7 +105,8 @@ def _p(sigma, sc: Scenario, **kw) -> np.ndarray:
 
 
 def scales(sc: Scenario) -> dict:
-    """analytic.scales, cached on the scenario's spec."""
+    """analytic.scales, cached on the scenario's spec (CostError where it is too costly)."""
+    cost.check_scales(sc)
     return dict(_scales_cached(sc.to_json()))
 
 
@@ -428,6 +429,9 @@ BUILDERS = {"rms": rms_data, "fcut": fcut_data, "gamma": gamma_data, "spectrum":
 
 
 def view_data(view: str, sc: Scenario, seed: int = 0) -> ViewData:
+    """The data of one view; raises linkacq.cost.CostError (before computing) where the view's
+    estimated memory or work exceeds the limits."""
+    cost.check_view(view, sc)
     if view == "geometry":
         return geometry_data(sc, seed)
     return BUILDERS[view](sc)

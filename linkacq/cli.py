@@ -118,6 +118,9 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence
             g.add_argument(flag, dest=name, type=_quantity_arg(flag, p), default=None,
                            metavar=unit or "X",
                            help=f"{doc} [{unit}] (default {p.default})" if unit else doc)
+    from . import cost
+
+    cost.add_arguments(parser)
 
 
 def _first_sentence(doc: str) -> str:
@@ -134,9 +137,8 @@ def _preset_names():
 
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
     """The scenario the flags describe (validated; raises ScenarioError)."""
-    from . import spectra
+    from . import cost, spectra
     from .scenario import PRESETS, _preset_key
-
     from .scenario import not_applicable, parse_spec
 
     for flag, dest in (("--preset", "preset"), ("--scenario", "scenario"),
@@ -145,6 +147,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         if v is not None and not str(v).strip():
             raise CLIError(f"{flag} = {v!r} is empty: give a "
                            + ("preset name" if dest == "preset" else "file path"))
+    cost.apply_arguments(args)  # --max-memory-mb / --max-work, before anything is computed
     values: dict[str, Any] = {}
     if getattr(args, "preset", None):
         values.update(PRESETS[_preset_key(args.preset)])

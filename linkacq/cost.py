@@ -154,7 +154,7 @@ class Estimate:
         sizes = dict(self.sizes)
         for k, v in other.sizes.items():
             sizes[k] = max(v, sizes.get(k, v))
-        return Estimate(self.what, max(self.bytes, other.bytes), self.work + other.work, sizes)
+        return Estimate(other.what, max(self.bytes, other.bytes), self.work + other.work, sizes)
 
     def describe(self) -> str:
         return ", ".join(f"{_count(v)} {k}" for k, v in list(self.sizes.items())[:2])
@@ -218,6 +218,8 @@ def detecting_windows(detection_radius: float, waist: float, scan_speed: float,
         return n_max
     while hi - lo > 1.0:
         mid = math.floor(0.5 * (lo + hi))
+        if not lo < mid < hi:  # beyond 2^53 the halves are no longer whole numbers
+            break
         if detects(mid):
             lo = mid
         else:
@@ -332,11 +334,19 @@ def scales_estimate(sc: Scenario) -> Estimate:
 
 
 # --- Monte Carlo ------------------------------------------------------------------------------
-#: float64 arrays alive at once per sample (times, θ, jitter, beam − target, masks …) and per
-#: lattice point (lattice, FFT work space, interpolation), per Simpson node (NLPM).
-_PER_SAMPLE = 24.0
-_PER_LATTICE = 6.0
-_PER_NODE = 24.0
+#: Bytes alive at once per unit of a Monte Carlo trial (float64 arrays, upper bounds measured
+#: with tracemalloc on the presets, see tests/test_cost.py): per HSM sample, per NLPM Simpson
+#: node (unscreened; screened windows cost one float per node-equivalent), per jitter lattice
+#: point and axis, per LIM covariance entry; plus per trial and track and a fixed base.
+_BYTES_SAMPLE = 4 * _F8
+_BYTES_NODE = 3 * _F8
+_BYTES_NODE_SCREENED = 1 * _F8
+_BYTES_LATTICE = 2 * _F8
+_BYTES_COV = 5 * _F8
+_BYTES_TRACK = 40 * _F8
+_BYTES_BASE = 16e6
+#: Work per unit [element operations, ~30 ns each], so that MAX_WORK bounds one trial.
+_WORK_UNIT = 4.0
 
 
 def _windows_per_side(sc: Scenario) -> float:
@@ -348,14 +358,16 @@ def _windows_per_side(sc: Scenario) -> float:
 
 
 def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> Estimate:
-    """Cost of one Monte Carlo block (``min(trials, BLOCK_TRIALS)`` trials) in one process.
+    """Cost of a Monte Carlo run in one process: memory of one block
+    (``min(trials, BLOCK_TRIALS)`` trials, computed at once), work of one *trial* (the runs
+    themselves are as long as asked for: trials are counted, shown and cancellable).
 
-    Windows per passage J come first (the plan tabulates R_d(n) for 2J LIM windows); then,
+    Windows per passage 2J come first (the plan tabulates R_d(n) for 2J LIM windows); then,
     from the plan of :mod:`linkacq.montecarlo` (reach, K tracks, sample step, Simpson steps,
-    jitter lattice step), per trial: HSM samples K·(passage/dt + 2), NLPM nodes
-    K·(passage/T_int + 2)·(m + 1), LIM windows n = 2J·K (an n × n covariance per trial), and
+    jitter lattice step), per trial: HSM samples K·(passage/dt + 2), NLPM Simpson nodes
+    K·(passage/T_int + 3)·(m + 1), LIM windows n = 2J·K (an n × n covariance per trial), and
     the band-limited jitter lattice over the trial's span (K − 1)·T_rev(r) / Δ at the mean
-    target radius (Eq. 8; rows of one block are summed) and at R_max (the longest row).
+    target radius (Eq. 8; the rows of one block add up) and at R_max (the longest row).
     """
     from . import montecarlo
 
@@ -366,7 +378,9 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
     if not head.fits():
         return head
     if estimator == "conditional":
-        return head + _rare_estimate(sc, b, j)
+        est = head + _rare_estimate(sc, b, j)
+        est.what = f"conditional Monte Carlo (blocks of {int(b)} draws)"
+        return est
     plan = montecarlo._plan(sc)
     gamma, t_int = sc.scan_speed, sc.integration_time
     k = float(plan.n_tracks)
@@ -374,48 +388,46 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
     t_rev_mean = 2.0 * math.pi * r_mean / gamma
     t_rev_max = 2.0 * math.pi * sc.r_max / gamma
     passage = min(2.0 * (plan.disk + sc.track_pitch) / gamma, t_rev_max + 2.0 * plan.disk / gamma)
-    sizes: dict = {"windows per passage": 2.0 * j, "tracks": k}
-    per_trial_bytes = 0.0
-    per_trial_work = 0.0
+    sizes: dict = {}
+    trial_bytes = _BYTES_TRACK * k
+    trial_work = 10.0 * k
+    chunk_bytes = 0.0
     if plan.model == "hsm":
         n = k * (passage / plan.dt + 2.0)
         sizes["samples per trial"] = n
-        per_trial_bytes += _PER_SAMPLE * _F8 * n
-        per_trial_work += 40.0 * n
+        trial_bytes += _BYTES_SAMPLE * n
+        trial_work += _WORK_UNIT * n
     elif plan.model == "nlpm":
         n = k * (passage / t_int + 3.0) * (plan.steps_per_window + 1)
         sizes["Simpson nodes per trial"] = n
-        per_trial_bytes += _PER_NODE * _F8 * n
-        per_trial_work += 40.0 * n
+        trial_bytes += (_BYTES_NODE_SCREENED if plan.screen is not None else _BYTES_NODE) * n
+        trial_work += _WORK_UNIT * n
     else:
         n = 2.0 * j * k
         sizes["windows per trial"] = n
-        per_trial_bytes += 12.0 * _F8 * n
-        per_trial_work += n ** 3 / 3.0 + 20.0 * n * n
-    row_bytes = 0.0
-    if plan.model == "lim" and plan.spectrum is not None:
-        n = 2.0 * j * k
-        row_bytes = max(3.0 * _F8 * n * n, montecarlo.LIM_COV_BYTES)
-    lattice_mean = lattice_max = 0.0
-    sampler = plan.sampler
+        trial_bytes += 20.0 * _F8 * n
+        trial_work += _WORK_UNIT * n
+        if plan.spectrum is not None:  # one n × n covariance and its factor per trial
+            rows = max(1.0, math.floor(montecarlo.LIM_COV_BYTES / (3.0 * _F8 * n * n)))
+            chunk_bytes = min(b, rows) * _BYTES_COV * n * n
+            trial_work += n ** 3 / 3.0 + 10.0 * n * n
+    sampler = plan.sampler if plan.model != "lim" else None
     if sampler is not None and sampler.step is not None:
-        if plan.model == "lim":
-            pass  # LIM window means come from their covariance, no lattice
-        else:
-            span_mean = (k - 1.0) * t_rev_mean + passage
-            span_max = (k - 1.0) * t_rev_max + passage
-            lattice_mean = span_mean / sampler.step
-            lattice_max = span_max / sampler.step
-            embed = 1.0 if sampler._nyq is not None else 2.0 * sampler.max_embedding_factor
-            sizes["jitter lattice points per trial"] = lattice_mean
-            dof_axes = 2.0 if plan.dof == 2 else 1.0
-            per_trial_bytes += dof_axes * _PER_LATTICE * _F8 * lattice_mean
-            per_trial_work += dof_axes * lattice_mean * (
-                4.0 * sampler.half_width + embed * (2.0 + math.log2(max(lattice_mean, 2.0))))
-            row_bytes = max(row_bytes, dof_axes * _F8 * lattice_max * (_PER_LATTICE + embed))
-    mem = b * per_trial_bytes + row_bytes
-    return head + Estimate(f"Monte Carlo block of {int(b)} trials ({plan.model})", mem,
-                           b * per_trial_work, sizes)
+        axes = 2.0 if plan.dof == 2 else 1.0
+        lat_mean = ((k - 1.0) * t_rev_mean + passage) / sampler.step
+        lat_max = ((k - 1.0) * t_rev_max + passage) / sampler.step
+        # circulant embedding (non-BLWGN): a complex FFT of up to 8 lattice spans per row
+        embed = 0.0 if sampler._nyq is not None else 2.0 * sampler.max_embedding_factor
+        sizes["jitter lattice points per trial"] = lat_mean
+        trial_bytes += axes * _BYTES_LATTICE * lat_mean
+        trial_work += axes * _WORK_UNIT * lat_max * (1.0 + embed)
+        chunk_bytes = max(chunk_bytes, axes * _F8 * lat_max * (2.0 + embed))
+        if embed:  # noise.JitterSampler._coarse: ~128 MB of complex FFT work space per pass
+            chunk_bytes += 2.0 * (1 << 23) * 16
+    sizes = {"tracks": k, **sizes}
+    mem = _BYTES_BASE + b * trial_bytes + chunk_bytes
+    return head + Estimate(f"Monte Carlo (blocks of {int(b)} trials, {plan.model})", mem,
+                           trial_work, sizes)
 
 
 def _rare_estimate(sc: Scenario, b: float, j: float) -> Estimate:
@@ -427,8 +439,9 @@ def _rare_estimate(sc: Scenario, b: float, j: float) -> Estimate:
     k = math.floor(sc.r_max / sc.track_pitch) + 1.0
     n = 2.0 * j * k
     a = math.ceil(b / rare.DRAWS_PER_ANGLE)
-    return Estimate(f"conditional Monte Carlo block of {int(b)} draws", 6.0 * _F8 * a * n * n
-                    + 8.0 * _F8 * b * n, a * (n ** 3 / 3.0 + 10.0 * n * n) + 10.0 * b * n,
+    return Estimate(f"conditional Monte Carlo block of {int(b)} draws", _BYTES_BASE
+                    + 6.0 * _F8 * a * n * n + 8.0 * _F8 * b * n,
+                    (a * (n ** 3 / 3.0 + 10.0 * n * n) + 10.0 * b * n) / b,
                     {"windows per passage": 2.0 * j, "tracks (revolutions)": k,
                      "window means per draw": n})
 
@@ -485,18 +498,25 @@ def _fmt(x: float) -> str:
 
 
 def fitting_value(estimator: Callable[[Scenario], Estimate], sc: Scenario, name: str,
-                  lim: Limits | None = None, steps: int = 30) -> tuple[str, float] | None:
+                  lim: Limits | None = None, steps: int = 16,
+                  deadline: float | None = None) -> tuple[str, float] | None:
     """``(">=" or "<=", value)``: the value of scenario parameter ``name`` from which on (all
-    other parameters kept) ``estimator(scenario)`` fits the limits, solved by bisection in log
-    space over the parameter's declared bounds; None where no value within them fits.
+    other parameters kept) ``estimator(scenario)`` fits the limits; None where no valid value
+    within the parameter's declared bounds fits.
 
-    The returned value is rounded (4 significant digits) towards the fitting side.
+    Solved on the estimate itself: from the current value, steps of ×10 (then ÷10) until a
+    valid scenario fits, then bisection in log space between the last value that does not fit
+    and the first that does.  The value is rounded (4 significant digits) towards the fitting
+    side.  Past ``deadline`` (a :func:`time.monotonic` value) the bisection stops early: the
+    value returned still fits, it is only less tight.
     """
+    import time
+
     lim = lim or limits()
     p = Scenario.param[name]
     lo, hi = p.bounds
     x0 = getattr(sc, name)
-    if x0 is None or not float(x0) > 0:
+    if x0 is None or isinstance(x0, bool) or not float(x0) > 0:
         return None
     x0 = float(x0)
 
@@ -504,23 +524,37 @@ def fitting_value(estimator: Callable[[Scenario], Estimate], sc: Scenario, name:
         try:
             return estimator(sc.replace(**{name: x})).fits(lim)
         except (ScenarioError, ValueError, ZeroDivisionError, OverflowError):
-            return None  # a value the scenario refuses
+            return False  # a value the scenario refuses
 
-    for end, sign in ((hi, ">="), (lo, "<=")):
-        if end is None or end <= 0:
+    for factor, end, sign in ((10.0, hi, ">="), (0.1, lo, "<=")):
+        if end is None or not end > 0:
             continue
-        if ok(end) is not True:
+        prev, x = x0, x0
+        found = False
+        while (x < end) if factor > 1 else (x > end):
+            x = min(x * factor, end) if factor > 1 else max(x * factor, end)
+            if deadline is not None and time.monotonic() > deadline + SOLVE_SECONDS:
+                return None
+            if ok(x):
+                found = True
+                break
+            prev = x
+        if not found:
             continue
-        a, b = math.log(x0), math.log(end)  # a: does not fit, b: fits
+        a, b = math.log(prev), math.log(x)  # a: does not fit, b: fits
         for _ in range(steps):
+            if deadline is not None and time.monotonic() > deadline:
+                break
             mid = 0.5 * (a + b)
             if ok(math.exp(mid)):
                 b = mid
             else:
                 a = mid
-        v = math.exp(b)
-        v = _round_towards(v, up=sign == ">=")
-        v = min(max(v, lo), hi) if lo is not None and hi is not None else v
+        v = _round_towards(math.exp(b), up=sign == ">=")
+        if lo is not None:
+            v = max(v, lo)
+        if hi is not None:
+            v = min(v, hi)
         return sign, v
     return None
 
@@ -554,6 +588,11 @@ def _mb(b: float) -> str:
     return f"{b / 1e6:.4g} MB"
 
 
+#: Time spent solving for the values that fit before a refusal is raised [s] (past it the
+#: values are less tight, still fitting; further drivers are skipped).
+SOLVE_SECONDS = 1.5
+
+
 def check(est: Estimate, sc: Scenario | None = None,
           estimator: Callable[[Scenario], Estimate] | None = None,
           drivers: Sequence[str] = (), sizes_text: str | None = None) -> Estimate:
@@ -568,11 +607,16 @@ def check(est: Estimate, sc: Scenario | None = None,
     lim = limits()
     if est.fits(lim):
         return est
+    import time
+
     desc = sizes_text or est.describe()
     fits, named = [], None
+    deadline = time.monotonic() + SOLVE_SECONDS
     if sc is not None and estimator is not None:
         for name in drivers:
-            v = fitting_value(estimator, sc, name, lim)
+            if fits and time.monotonic() > deadline:
+                break
+            v = fitting_value(estimator, sc, name, lim, deadline=deadline)
             if v is not None:
                 named = named or name
                 fits.append(f"{_label(name)} {v[0]} {_fmt(v[1])} {_unit(name)}".rstrip())

@@ -1534,6 +1534,9 @@ def simulate_block(scenario, block_index: int, n_trials: int, seed: int) -> Bloc
     seed : int
         Run seed (non-negative integer).
     """
+    from . import cost
+
+    cost.check_mc(_scenario_of(scenario), n_trials)  # also for callers that skip run()
     plan = _plan(scenario)
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(block_index),)))
     sc = plan.scenario
@@ -1738,6 +1741,9 @@ def run(scenario, trials: int, seed: int = 0, *, executor="process", workers=Non
     trials, seed = int(trials), int(seed)
     sc = _scenario_of(scenario)
     spec = sc.to_spec()
+    from . import cost
+
+    cost.check_mc(sc, trials)  # before the plan: it tabulates the windows of a passage
     plan = _plan(sc)  # validates the scenario and fixes the histogram range here
     keep_times = trials <= RAW_TIMES_MAX_TRIALS
     result = MCResult(trials=0, failures=0, outside_scan=0, detected=0, seed=seed,

@@ -89,6 +89,7 @@ are sampled independently and summed, which is exact for a sum of independent pr
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, Dict, List, Tuple
 
@@ -217,6 +218,7 @@ def _kernel(u: np.ndarray, half_width: int, beta: float) -> np.ndarray:
     return np.where(x2 < 1.0, np.sinc(u) * win, 0.0)
 
 
+@functools.lru_cache(maxsize=4096)  # pure; the same few (K, β, band) recur for every sampler
 def _kernel_error(half_width: int, beta: float, band: float) -> float:
     """``ε = max |E_t(f)|`` over offsets ``t/Δ ∈ [0, 1)`` and ``|f Δ| <= band`` (grid)."""
     u0 = np.linspace(0.0, 1.0, 33)[:-1]

@@ -303,6 +303,9 @@ def simulate_block(scenario, block_index: int, n_trials: int, seed: int,
                    draws_per_angle: int = DRAWS_PER_ANGLE) -> RareBlock:
     """Block ``block_index`` of a conditional run: a pure function of its arguments."""
     sc = montecarlo._scenario_of(scenario)
+    from . import cost
+
+    cost.check_mc(sc, n_trials, estimator="conditional")
     lay = _layout_cached(sc)
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(block_index),)))
     m = int(draws_per_angle)
@@ -384,6 +387,10 @@ def conditional_lim(scenario, trials: int, seed: int = 0, *, executor=None, work
         raise ValueError(f"draws_per_angle = {draws_per_angle!r} is out of range: must be an "
                          "integer >= 1")
     sc = montecarlo._scenario_of(scenario)
+    check_supported(sc)
+    from . import cost
+
+    cost.check_mc(sc, trials, estimator="conditional")
     lay = passage_layout(sc)  # validates
     spec = sc.to_spec()
     result = RareResult(trials=0, seed=seed, scenario=spec, requested_trials=trials,

@@ -388,7 +388,9 @@ def run(base, axes, trials: int = 0, seed: int = 0, *, executor="process", worke
     montecarlo._check_run_args(1, seed)
     trials, seed = int(trials), int(seed)
     base, notes = _prepare_base(base, axes)
+    from . import cost
 
+    cost.check_sweep(math.prod(len(a.values) for a in axes))
     grid = _grid(axes)
     points = []
     for idx in grid:
@@ -398,6 +400,14 @@ def run(base, axes, trials: int = 0, seed: int = 0, *, executor="process", worke
         except ScenarioError as exc:  # validate every point before any Monte Carlo
             at = ", ".join(f"{k} = {v:g}" for k, v in values.items())
             raise ScenarioError(f"sweep point {at}: {exc}") from None
+    for idx, values, sc in points:  # every point's cost before any is computed
+        try:
+            cost.check_scales(sc)
+            if trials > 0:
+                cost.check_mc(sc, trials)
+        except cost.CostError as exc:
+            at = ", ".join(f"{k} = {v:g}" for k, v in values.items())
+            raise cost.CostError(f"sweep point {at}: {exc}") from None
 
     result = SweepResult(base=base.to_spec(), axes=axes, trials=trials, seed=seed, notes=notes)
     n_points = len(points)

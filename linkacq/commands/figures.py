@@ -72,6 +72,9 @@ def register(sub) -> None:
     p.add_argument("--no-resume", action="store_true",
                    help=f"recompute every point (default: reuse the finished points recorded in "
                         f"DIR/{POINTS_FILE} by an earlier run with the same seed and trials)")
+    from .. import cost
+
+    cost.add_arguments(p)
     p.set_defaults(func=_run)
 
 
@@ -129,10 +132,11 @@ def _render(out_dir) -> str:
 
 
 def _run(args) -> int:
-    from .. import figures
+    from .. import cost, figures
 
     if not args.out.strip():
         raise CLIError(f"--out = {args.out!r} is empty: give the output directory")
+    cost.apply_arguments(args)
     spec = _executor_spec(args)
     flag = "--dask" if args.dask else "--executor"
     t0 = time.perf_counter()

@@ -53,6 +53,9 @@ def _space(flag, text, geometric):
         raise CLIError(f"{flag} {text!r}: count {parts[2]!r} is not an integer") from None
     if n < 1:
         raise CLIError(f"{flag} {text!r}: count {n} is out of range: must be >= 1")
+    from .. import cost
+
+    cost.check_sweep(n, flag)  # before the values exist
     import numpy as np
 
     if geometric:
