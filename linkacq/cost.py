@@ -12,9 +12,10 @@ it would fit, solved from the same estimate (:func:`fitting_value`).
 Limits
 ------
 Defaults fit a 2-core, 2 GB container: :data:`DEFAULT_MAX_MEMORY_MB` of arrays per process and
-:data:`DEFAULT_MAX_WORK` element operations per computation (a few seconds on one core; for
-the Monte Carlo one block of :data:`linkacq.montecarlo.BLOCK_TRIALS` trials, the unit of work
-a worker computes between progress reports).  Override them with the environment variables
+:data:`DEFAULT_MAX_WORK` element operations per computation (a few seconds on one core).  For
+the Monte Carlo the memory is that of one block of :data:`linkacq.montecarlo.BLOCK_TRIALS`
+trials (computed at once by one worker) and the work that of one trial: a run is as long as its
+trial count, which is explicit, shown by progress and cancellable.  Override them with the environment variables
 ``LINKACQ_MAX_MEMORY_MB`` and ``LINKACQ_MAX_WORK`` (read at every check, inherited by worker
 processes), the CLI's ``--max-memory-mb`` / ``--max-work``, or :func:`override` in Python.
 
@@ -63,8 +64,10 @@ __all__ = [
     "window_radii_estimate",
 ]
 
-#: Default limit on the arrays of one computation [MB] (a 2 GB container with room to spare).
-DEFAULT_MAX_MEMORY_MB = 1000.0
+#: Default limit on the arrays of one computation [MB]: fits a 2 GB container, and the
+#: heaviest Monte Carlo point of the paper's figures (Fig. 10: f_cut 2 Hz, 300 µrad/√Hz, 2 dof,
+#: ~0.8 GB per block of 1000 trials, estimated 1.05 GB).
+DEFAULT_MAX_MEMORY_MB = 1200.0
 #: Default limit on the work of one computation [element operations]: ~3 s on one core.
 DEFAULT_MAX_WORK = 1e8
 ENV_MAX_MEMORY = "LINKACQ_MAX_MEMORY_MB"
@@ -338,13 +341,16 @@ def scales_estimate(sc: Scenario) -> Estimate:
 #: with tracemalloc on the presets, see tests/test_cost.py): per HSM sample, per NLPM Simpson
 #: node (unscreened; screened windows cost one float per node-equivalent), per jitter lattice
 #: point and axis, per LIM covariance entry; plus per trial and track and a fixed base.
-_BYTES_SAMPLE = 4 * _F8
+_BYTES_SAMPLE = 2 * _F8
 _BYTES_NODE = 3 * _F8
-_BYTES_NODE_SCREENED = 1 * _F8
-_BYTES_LATTICE = 2 * _F8
+_BYTES_NODE_SCREENED = 0.25  # screened in chunks of 64k lattice points; few windows survive
+_BYTES_LATTICE = 1.5 * _F8
 _BYTES_COV = 5 * _F8
 _BYTES_TRACK = 40 * _F8
 _BYTES_BASE = 16e6
+#: Nyquist plans and tail factors cached by the BLWGN sampler, all bucket sizes up to the
+#: longest row together, per lattice point of that row (measured ~1400–1900 after 3 blocks).
+_BYTES_NYQUIST_CACHE = 3000.0
 #: Work per unit [element operations, ~30 ns each], so that MAX_WORK bounds one trial.
 _WORK_UNIT = 4.0
 
@@ -424,6 +430,8 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         chunk_bytes = max(chunk_bytes, axes * _F8 * lat_max * (2.0 + embed))
         if embed:  # noise.JitterSampler._coarse: ~128 MB of complex FFT work space per pass
             chunk_bytes += 2.0 * (1 << 23) * 16
+        else:  # the sampler keeps a Nyquist plan and tail factor per lattice bucket size
+            chunk_bytes += _BYTES_NYQUIST_CACHE * lat_max
     sizes = {"tracks": k, **sizes}
     mem = _BYTES_BASE + b * trial_bytes + chunk_bytes
     return head + Estimate(f"Monte Carlo (blocks of {int(b)} trials, {plan.model})", mem,
@@ -499,7 +507,8 @@ def _fmt(x: float) -> str:
 
 def fitting_value(estimator: Callable[[Scenario], Estimate], sc: Scenario, name: str,
                   lim: Limits | None = None, steps: int = 16,
-                  deadline: float | None = None) -> tuple[str, float] | None:
+                  deadline: float | None = None, scan_deadline: float | None = None
+                  ) -> tuple[str, float] | None:
     """``(">=" or "<=", value)``: the value of scenario parameter ``name`` from which on (all
     other parameters kept) ``estimator(scenario)`` fits the limits; None where no valid value
     within the parameter's declared bounds fits.
@@ -508,7 +517,8 @@ def fitting_value(estimator: Callable[[Scenario], Estimate], sc: Scenario, name:
     valid scenario fits, then bisection in log space between the last value that does not fit
     and the first that does.  The value is rounded (4 significant digits) towards the fitting
     side.  Past ``deadline`` (a :func:`time.monotonic` value) the bisection stops early: the
-    value returned still fits, it is only less tight.
+    value returned still fits, it is only less tight; past ``scan_deadline`` the search for a
+    fitting value gives up (None).
     """
     import time
 
@@ -533,7 +543,7 @@ def fitting_value(estimator: Callable[[Scenario], Estimate], sc: Scenario, name:
         found = False
         while (x < end) if factor > 1 else (x > end):
             x = min(x * factor, end) if factor > 1 else max(x * factor, end)
-            if deadline is not None and time.monotonic() > deadline + SOLVE_SECONDS:
+            if scan_deadline is not None and time.monotonic() > scan_deadline:
                 return None
             if ok(x):
                 found = True
@@ -616,7 +626,9 @@ def check(est: Estimate, sc: Scenario | None = None,
         for name in drivers:
             if fits and time.monotonic() > deadline:
                 break
-            v = fitting_value(estimator, sc, name, lim, deadline=deadline)
+            # the first driver is always solved; the others only while time is left
+            v = fitting_value(estimator, sc, name, lim, deadline=deadline,
+                              scan_deadline=deadline if fits else None)
             if v is not None:
                 named = named or name
                 fits.append(f"{_label(name)} {v[0]} {_fmt(v[1])} {_unit(name)}".rstrip())
