@@ -401,7 +401,9 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
     if plan.model == "hsm":
         n = k * (passage / plan.dt + 2.0)
         sizes["samples per trial"] = n
-        trial_bytes += _BYTES_SAMPLE * n
+        # on the BLWGN lattice the samples are lattice points, screened in groups (few kept)
+        lattice = plan.hsm_lattice and montecarlo.HSM_LATTICE and montecarlo.HSM_SCREEN
+        trial_bytes += (_BYTES_NODE_SCREENED if lattice else _BYTES_SAMPLE) * n
         trial_work += _WORK_UNIT * n
     elif plan.model == "nlpm":
         n = k * (passage / t_int + 3.0) * (plan.steps_per_window + 1)
