@@ -353,6 +353,9 @@ _BYTES_BASE = 16e6
 _BYTES_NYQUIST_CACHE = 3000.0
 #: Work per unit [element operations, ~30 ns each], so that MAX_WORK bounds one trial.
 _WORK_UNIT = 4.0
+#: Cholesky flops (n³/3 of them) per work unit: BLAS runs ~300 flops in the time of one
+#: element operation of numpy (~30 ns).
+_FLOPS_PER_UNIT = 3.0 * 300.0
 
 
 def _windows_per_side(sc: Scenario) -> float:
@@ -418,7 +421,7 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         if plan.spectrum is not None:  # one n × n covariance and its factor per trial
             rows = max(1.0, math.floor(montecarlo.LIM_COV_BYTES / (3.0 * _F8 * n * n)))
             chunk_bytes = min(b, rows) * _BYTES_COV * n * n
-            trial_work += n ** 3 / 3.0 + 10.0 * n * n
+            trial_work += n ** 3 / _FLOPS_PER_UNIT + 10.0 * n * n
     sampler = plan.sampler if plan.model != "lim" else None
     if sampler is not None and sampler.step is not None:
         axes = 2.0 if plan.dof == 2 else 1.0
@@ -451,7 +454,7 @@ def _rare_estimate(sc: Scenario, b: float, j: float) -> Estimate:
     a = math.ceil(b / rare.DRAWS_PER_ANGLE)
     return Estimate(f"conditional Monte Carlo block of {int(b)} draws", _BYTES_BASE
                     + 6.0 * _F8 * a * n * n + 8.0 * _F8 * b * n,
-                    (a * (n ** 3 / 3.0 + 10.0 * n * n) + 10.0 * b * n) / b,
+                    (a * (n ** 3 / _FLOPS_PER_UNIT + 10.0 * n * n) + 10.0 * b * n) / b,
                     {"windows per passage": 2.0 * j, "tracks (revolutions)": k,
                      "window means per draw": n})
 
