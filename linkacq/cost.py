@@ -348,9 +348,11 @@ _BYTES_LATTICE = 1.5 * _F8
 _BYTES_COV = 5 * _F8
 _BYTES_TRACK = 40 * _F8
 _BYTES_BASE = 16e6
-#: Nyquist plans and tail factors cached by the BLWGN sampler, all bucket sizes up to the
-#: longest row together, per lattice point of that row (measured ~1400–1900 after 3 blocks).
-_BYTES_NYQUIST_CACHE = 3000.0
+#: Nyquist plans and tail factors cached by the BLWGN sampler (noise.JitterSampler), per lattice
+#: point of the longest row: the bucket sizes (8 per octave) up to it sum to ~12 rows, at
+#: ~100 B per lattice point (measured: 360 after one block of Fig. 10's HSM point; 840–1900
+#: after three blocks of M1 / Sec. 5.4, whose other terms are overestimated more than that).
+_BYTES_NYQUIST_CACHE = 1200.0
 #: Work per unit [element operations, ~30 ns each], so that MAX_WORK bounds one trial.
 _WORK_UNIT = 4.0
 #: Cholesky flops (n³/3 of them) per work unit: BLAS runs ~300 flops in the time of one

@@ -169,14 +169,15 @@ def test_figure_ranges_are_not_refused(changes):
 
 
 def test_heaviest_fig10_points_need_a_raised_memory_limit():
-    """Fig. 10 beyond f_cut ~1.4 Hz at 300 µrad/√Hz (NLPM 2 dof; HSM from 0.8 Hz) needs more
-    than the default per-worker memory (measured: 0.85 GB peak RSS for one block of the NLPM
-    point at 2 Hz): refused by default, naming f_cut, computed with a raised limit."""
-    sc = preset("sec5.4-300", f_cut=2.0, dof=2)
+    """Fig. 10(b)'s HSM at f_cut 2 Hz (300 µrad/√Hz) needs more than the default per-worker
+    memory for a block of 1000 trials (measured: 0.61 GB of arrays for 200 trials): refused
+    by default, naming f_cut, computed with a raised limit (or fewer trials: one block)."""
+    sc = preset("sec5.4-300", f_cut=2.0, model="hsm", dof=1)
     with pytest.raises(cost.CostError, match=r"f_cut \(f_cut\) <= "):
         cost.check_mc(sc, 20000)
     with cost.override(max_memory_mb=4000):
         cost.check_mc(sc, 20000)
+    cost.check_mc(sc, 40)  # the engine's own screening test runs 40 trials
 
 
 # --- the estimate is an upper bound of the real allocation ----------------------------------------
