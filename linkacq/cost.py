@@ -250,7 +250,9 @@ def p_fail_estimate(n_sigma: float, n_windows: float, n_distinct: float, n_track
     f = 2.0 * (2.0 + edges) - 1.0
     m = analytic.GL_ORDER * (7.0 * f - 7.0)
     work = u * k * s * m + f * wp * k + 20.0 * s * m
-    mem = _F8 * (10.0 * s * m + 6.0 * wp * k + 4.0 * w + 12.0 * s * f)
+    # + the automatic track count (σ × candidate counts) and a fixed working set (Poisson form)
+    n_half = getattr(analytic, "EXPLICIT_MAX_TRACKS", analytic.MAX_TRACKS) / 2.0
+    mem = _F8 * (10.0 * s * m + 6.0 * wp * k + 4.0 * w + 12.0 * s * f + 5.0 * s * n_half) + 1e6
     return Estimate(what, mem, work, {"σ values": s, "windows": w, "tracks": k,
                                       "offset nodes per σ": m})
 
