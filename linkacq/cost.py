@@ -64,9 +64,10 @@ __all__ = [
     "window_radii_estimate",
 ]
 
-#: Default limit on the arrays of one computation [MB]: fits a 2 GB container, and the
-#: heaviest Monte Carlo point of the paper's figures (Fig. 10: f_cut 2 Hz, 300 µrad/√Hz, 2 dof,
-#: ~0.8 GB per block of 1000 trials, estimated 1.05 GB).
+#: Default limit on the arrays of one computation [MB]: fits a 2 GB container.  The paper's
+#: figures fit except the top of Fig. 10 (300 µrad/√Hz: NLPM at f_cut >= 1.4 Hz, HSM from
+#: ~1.4 Hz; the NLPM 2-dof point at 2 Hz measured 0.85 GB peak RSS per block of 1000 trials,
+#: estimated 1.24 GB), which need a raised limit (``LINKACQ_MAX_MEMORY_MB``).
 DEFAULT_MAX_MEMORY_MB = 1200.0
 #: Default limit on the work of one computation [element operations]: ~3 s on one core.
 DEFAULT_MAX_WORK = 1e8
