@@ -218,6 +218,10 @@ def _kernel(u: np.ndarray, half_width: int, beta: float) -> np.ndarray:
     return np.where(x2 < 1.0, np.sinc(u) * win, 0.0)
 
 
+#: Most lattice phases a row's polyphase weight table may have beyond its number of samples.
+_MAX_GRID_PHASES = 4096
+
+
 @functools.lru_cache(maxsize=4096)  # pure; the same few (K, β, band) recur for every sampler
 def _kernel_error(half_width: int, beta: float, band: float) -> float:
     """``ε = max |E_t(f)|`` over offsets ``t/Δ ∈ [0, 1)`` and ``|f Δ| <= band`` (grid)."""
@@ -610,6 +614,10 @@ class JitterSampler:
         if self._grid_unit is None or t.shape[1] < 2:
             return None
         g, n_ph = self._grid_unit, self._grid_phases
+        if n_ph > max(t.shape[1], _MAX_GRID_PHASES):
+            # a lattice step of many hints (jitter far slower than the sampling, f_cut 1e-9 Hz:
+            # 1e9 phases): a table of n_ph phases per row would outweigh 2K weights per sample
+            return None
         i = np.rint((t - t[:, :1]) / g)
         # offsets within 1e-10 lattice steps of the grid (float round-off of the times):
         # the kernel is evaluated at the row's grid phase, an error far below ``tol``

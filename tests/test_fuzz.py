@@ -152,6 +152,7 @@ def scales_and_mc(values: dict, trials: int):
 @example(values={"integration_time": 1e-9})  # issue 12: "mc --t-int 1e-9" (cost)
 @example(values={"sigma_uc": 1e7})  # issue 12: "mc --sigma-uc 1e7" (cost)
 @example(values={"beam_waist": 1e-3})  # issue 12: "mc --waist 1e-3" ZeroDivisionError
+@example(values={"f_cut": 1e-9})  # FUZZ_FINDINGS C1: 1e9 polyphase lattice phases (7.45 GiB)
 def test_api_scales_and_monte_carlo(values):
     """Scenarios whose every value is in bounds: scales() and montecarlo.run() give defined
     values or a ScenarioError (e.g. a cost refusal), within the budget."""
