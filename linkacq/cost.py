@@ -426,7 +426,9 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         if plan.spectrum is not None:  # one n × n covariance and its factor per trial
             rows = max(1.0, math.floor(montecarlo.LIM_COV_BYTES / (3.0 * _F8 * n * n)))
             chunk_bytes = min(b, rows) * _BYTES_COV * n * n
-            trial_work += n ** 3 / _FLOPS_PER_UNIT + 10.0 * n * n
+            # each entry needs C(τ) at a few lags: one piece sum each for a numerical ACF
+            trial_work += (n ** 3 / _FLOPS_PER_UNIT
+                           + 10.0 * n * n * plan.spectrum.autocovariance_cost())
     sampler = plan.sampler if plan.model != "lim" else None
     if sampler is not None and sampler.step is not None:
         axes = 2.0 if plan.dof == 2 else 1.0

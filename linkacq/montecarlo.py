@@ -398,6 +398,11 @@ def _lattice_commensurate(spectrum, t_int: float, m: int):
     return m, 4.0
 
 
+#: Largest refinement p of the BLWGN Nyquist lattice for the HSM (its interpolation table has
+#: p − 1 rows of ~27 taps: 100,000 is ~22 MB; f_cut ~1e-4 Hz on the M1 geometry).
+HSM_LATTICE_P_MAX = 100_000
+
+
 def _hsm_lattice_step(spectrum, dt: float):
     """``(dt', q)``: the HSM sample step and the sampler's oversampling.
 
@@ -410,6 +415,8 @@ def _hsm_lattice_step(spectrum, dt: float):
     if step_n is None:
         return dt, 4.0
     p = max(2, math.ceil(step_n / dt * (1.0 - 1e-12)))
+    if p > HSM_LATTICE_P_MAX:  # jitter far slower than dt (f_cut 1e-9 Hz: p ~ 1e9): the
+        return dt, 4.0         # sampler's tables of p rows would outweigh the general path
     return step_n / p, 2.0 * p
 
 

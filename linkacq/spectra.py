@@ -265,6 +265,11 @@ class Spectrum:
         """Linear pieces ``(a, b, S(a), S(b))`` approximating ``S₁`` within :data:`LINEAR_RTOL`."""
         raise NotImplementedError
 
+    def autocovariance_cost(self) -> float:
+        """Element operations per lag of :meth:`autocovariance`, for cost estimates
+        (:mod:`linkacq.cost`): one per linear piece where ``C(τ)`` is integrated numerically."""
+        return float(len(self._pieces()[0]))
+
     # -- generic methods ----------------------------------------------------------------------
     def rms(self, f_max: Any = np.inf, *, dof: int = 1) -> Any:
         """RMS jitter below ``f_max`` [µrad]: ``sqrt(dof · variance(f_max))``.
@@ -503,6 +508,9 @@ class BLWGN(Spectrum):
         fm = _check_freq_array("f_max", f_max)
         return _out(self._s0 * np.minimum(fm, self._f_cut))
 
+    def autocovariance_cost(self) -> float:
+        return 1.0  # closed form
+
     def autocovariance(self, tau: Any) -> Any:
         t = _check_tau(tau)
         return _out(self._s0 * self._f_cut * np.sinc(2.0 * self._f_cut * t))
@@ -559,6 +567,9 @@ class Lorentzian(Spectrum):
     def variance(self, f_max: Any = np.inf) -> Any:
         fm = _check_freq_array("f_max", f_max)
         return _out(self._s0 * self._fr * np.arctan(fm / self._fr))
+
+    def autocovariance_cost(self) -> float:
+        return 1.0  # closed form
 
     def autocovariance(self, tau: Any) -> Any:
         t = _check_tau(tau)
@@ -708,6 +719,9 @@ class SumSpectrum(Spectrum):
     def variance(self, f_max: Any = np.inf) -> Any:
         _check_freq_array("f_max", f_max)
         return _out(sum(np.asarray(p.variance(f_max), dtype=float) for p in self._parts))
+
+    def autocovariance_cost(self) -> float:
+        return sum(p.autocovariance_cost() for p in self._parts)
 
     def autocovariance(self, tau: Any) -> Any:
         _check_tau(tau)

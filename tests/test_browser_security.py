@@ -71,8 +71,9 @@ def test_payload_in_every_key_and_value_stays_text(server, page, payload):
     expect(notice).to_contain_text("detection_radius", timeout=30_000)
     # the key-number card rendered too (the page is up, not merely failed to start)
     expect(page.locator(".key-numbers")).to_contain_text("T_rev", timeout=30_000)
-    # shown as text: the payload's characters reach the notice verbatim
-    expect(notice).to_contain_text(payload.split(">")[0])
+    # shown as text: the payload's characters reach the notice verbatim (values quoted in a
+    # message are cut to 40 characters)
+    expect(notice).to_contain_text(payload[:30])
     _assert_clean(page, dialogs)
 
 

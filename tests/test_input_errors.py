@@ -64,7 +64,11 @@ ERRORS = [
      ["beam_waist (w) = 0.001 µrad", "underflows", "allowed w >= R_d/17.32 = 7.79423 µrad"]),
 ]
 GOOD = [
-    ("m2_file", ["scales", "--preset", "M2", "--scenario", "{rd135.json}", "--json"]),
+    # M2's 40 µs windows with R_d = 135 µrad: 482 windows per passage, whose estimated work
+    # (1.5e8) exceeds the default limit although scales takes ~0.1 s (the estimate is an upper
+    # bound, loose for many windows): the limit is raised, the merge is what is tested
+    ("m2_file", ["scales", "--preset", "M2", "--scenario", "{rd135.json}", "--json",
+                 "--max-work", "1e9"]),
     ("far", ["analytic", "--rd", "135", "--dt", "203", "--sigma", "1e4,1e5,1e6", "--json"]),
     ("tol_none", ["tolerance", "--rd", "135", "--dt", "203", "--target", "0.5", "--json"]),
     ("tol_none_text", ["tolerance", "--rd", "135", "--dt", "203", "--target", "0.5"]),
