@@ -69,7 +69,12 @@ __all__ = [
 #: ~1.4 Hz; the NLPM 2-dof point at 2 Hz measured 0.85 GB peak RSS per block of 1000 trials,
 #: estimated 1.24 GB), which need a raised limit (``LINKACQ_MAX_MEMORY_MB``).
 DEFAULT_MAX_MEMORY_MB = 1200.0
-#: Default limit on the work of one computation [element operations]: ~3 s on one core.
+#: Default limit on the work of one computation [element operations]: ~3 s on one core where
+#: an estimate is tight (~30 ns per unit in the offset integral). Most estimates are looser:
+#: `linkacq scales` measured 0.5–2 ns per estimated unit on the presets and on M1 / M2 variants
+#: up to ~500 windows per passage (M2 with R_d = 135 µrad is refused at 1.5e8 units although it
+#: takes 0.07 s); a higher default let a LIM power-law case through, so the cure is a tighter
+#: estimate per regime, not a larger limit.
 DEFAULT_MAX_WORK = 1e8
 ENV_MAX_MEMORY = "LINKACQ_MAX_MEMORY_MB"
 ENV_MAX_WORK = "LINKACQ_MAX_WORK"
