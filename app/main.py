@@ -164,7 +164,8 @@ class Control:
         self.view = self.widget if has_desc else pn.Row(
             self.widget, pn.widgets.TooltipIcon(value=doc, width=20, margin=(28, 0, 0, 0)),
             sizing_mode="stretch_width")
-        self.extra = pn.pane.Markdown("", margin=(-12, 10, 0, 10), styles={"font-size": "0.85em",
+        # derived figures under the field (numbers and validated choices), shown as escaped text
+        self.extra = pn.pane.HTML("", margin=(-12, 10, 0, 10), styles={"font-size": "0.85em",
                                                                             "color": "#555"})
 
     def get(self):
@@ -498,17 +499,19 @@ class Dashboard(pn.viewable.Viewer):
         """The derived figures under some fields (D_t in R_d, v_r, …)."""
         sc = self.scenario
         rd = sc.detection_radius
-        self.controls["track_pitch"].extra.object = (
-            f"D_t = {sc.track_pitch / rd:.3g} R_d; overlap 2R_d − D_t = "
-            f"{2 * rd - sc.track_pitch:.4g} µrad")
-        self.controls["drift_per_rev"].extra.object = (
-            f"= {sc.drift_per_rev / rd:+.3g} R_d per revolution (+ = beam outward); "
-            f"v_r = {sc.radial_velocity:.3g} µrad/s at R0 = {sc.drift_reference_radius:.4g} µrad")
-        self.controls["scan_speed"].extra.object = f"γ = {_fmt_value(sc.scan_speed)} µrad/s"
-        self.controls["integration_time"].extra.object = (
-            f"T_int = {_fmt_value(sc.integration_time)} s")
-        self.controls["target_p_fail"].extra.object = f"= {100 * sc.target_p_fail:.3g} %"
-        self.controls["lsd"].extra.object = f"{sc.sided}-sided, per axis"
+        notes = {
+            "track_pitch": f"D_t = {sc.track_pitch / rd:.3g} R_d; overlap 2R_d − D_t = "
+                           f"{2 * rd - sc.track_pitch:.4g} µrad",
+            "drift_per_rev": f"= {sc.drift_per_rev / rd:+.3g} R_d per revolution (+ = beam "
+                             f"outward); v_r = {sc.radial_velocity:.3g} µrad/s at R0 = "
+                             f"{sc.drift_reference_radius:.4g} µrad",
+            "scan_speed": f"γ = {_fmt_value(sc.scan_speed)} µrad/s",
+            "integration_time": f"T_int = {_fmt_value(sc.integration_time)} s",
+            "target_p_fail": f"= {100 * sc.target_p_fail:.3g} %",
+            "lsd": f"{sc.sided}-sided, per axis",
+        }
+        for name, text in notes.items():
+            self.controls[name].extra.object = safe.text(text)
 
     # --- views -------------------------------------------------------------------------------
     def _refresh(self, restart=True, url=True, defer=True):
