@@ -256,6 +256,7 @@ class ComputePool:
         self._queue: dict[Any, _Job] = {}  # per key: the latest job not yet started (insertion order)
         self._running: set = set()  # keys with a job in a worker
         self._last: dict[Any, float] = {}  # key -> seconds of its last job (a weak hint)
+        self._forgotten: set = set()  # keys forgotten while their job ran: no hint kept
         self._closed = False
         self._warm = False
         self._quick_idle = False  # the quick slot waits for a job
@@ -289,6 +290,8 @@ class ComputePool:
         with self._cond:
             self._queue.pop(key, None)
             self._last.pop(key, None)
+            if key in self._running:
+                self._forgotten.add(key)
 
     def warm_up(self) -> None:
         """Start the worker processes now (in the background), not on the first job."""
@@ -301,7 +304,7 @@ class ComputePool:
     def stats(self) -> dict:
         with self._cond:
             return {"compute_queued": len(self._queue), "compute_running": len(self._running),
-                    "compute_workers": len(self._slots)}
+                    "compute_workers": len(self._slots), "compute_hints": len(self._last)}
 
     def pids(self) -> list[int]:
         return [p for w, _ in self._slots if (p := w.pid()) is not None]
@@ -356,7 +359,9 @@ class ComputePool:
                 out = Outcome(False, error=str(value), seconds=dt)
             with self._cond:
                 self._running.discard(job.key)
-                if not self._closed:
+                if job.key in self._forgotten:
+                    self._forgotten.discard(job.key)
+                elif not self._closed:
                     self._last[job.key] = dt  # work only: a worker's start-up does not count
                 self._cond.notify_all()
             try:

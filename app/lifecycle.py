@@ -27,3 +27,32 @@ def release_js_callbacks(layout) -> int:
         if Callback.registry.pop(obj, None) is not None:
             n += 1
     return n
+
+
+def release_document(doc) -> int:
+    """Drop ``doc`` from Panel's class-wide per-document registries; returns how many held it.
+
+    ``pn.state`` keeps per-document state in WeakKeyDictionaries (``_onload``, ``_loaded``,
+    ``_change_callbacks``, ``_browsers``, …) whose values are held strongly. Panel's own session
+    cleanup clears some of them but not ``_onload``: a tab closed before the browser reported the
+    document ready leaves ``[(Dashboard._on_loaded, …)]`` under its document — a value that leads
+    back to its own key through the dashboard — so the document and the dashboard would live as
+    long as the server. Called when the session is destroyed, after which nothing of Panel's
+    needs these entries.
+    """
+    if doc is None:
+        return 0
+    import weakref
+
+    import panel as pn
+
+    n = 0
+    for name in dir(type(pn.state)):
+        registry = getattr(type(pn.state), name, None)
+        if isinstance(registry, weakref.WeakKeyDictionary):
+            try:
+                if registry.pop(doc, None) is not None:
+                    n += 1
+            except TypeError:  # a registry keyed by something that is not a document
+                pass
+    return n

@@ -733,6 +733,7 @@ class Dashboard(pn.viewable.Viewer):
 
     # a class attribute: main.py's module globals are gone when a session-destroyed callback runs
     _release_js_callbacks = staticmethod(lifecycle.release_js_callbacks)
+    _release_document = staticmethod(lifecycle.release_document)
 
     def _connection_lost(self, event):
         self.mc.close()
@@ -743,6 +744,7 @@ class Dashboard(pn.viewable.Viewer):
             self._pool.forget(self._key)
         self._mc_results = []
         self._release_js_callbacks(getattr(self, "_layout", None))
+        self._release_document(getattr(session_context, "_document", None))
 
 
 def _patch_sweep(plot, vd: curves.ViewData) -> bool:

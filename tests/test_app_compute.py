@@ -86,6 +86,22 @@ def test_latest_job_of_a_session_replaces_its_queued_one(pool):
     assert [t for t, _ in got.out] == ["running", "q4"] and got.out[1][1].value == 4.0
 
 
+def test_a_session_forgotten_while_its_job_runs_leaves_no_entry(pool):
+    """A closed session's key is dropped even when its job was running at the time: the job's
+    end must not re-add the key's timing hint (one entry per closed session, forever)."""
+    got = Collect()
+    pool.submit("s", "time:sleep", (0.5,), got("running"))
+    wait_until(lambda: pool.stats()["compute_running"] == 1)
+    pool.forget("s")
+    wait_until(lambda: len(got.out) == 1)
+    wait_until(lambda: pool.stats()["compute_running"] == 0)
+    assert pool.stats()["compute_hints"] == 0
+    pool.submit("t", "math:hypot", (3.0, 4.0), got("kept"))  # a live session keeps its hint
+    wait_until(lambda: len(got.out) == 2)
+    wait_until(lambda: pool.stats()["compute_running"] == 0)
+    assert pool.stats()["compute_hints"] == 1
+
+
 def test_quick_slot_serves_a_light_session_while_heavy_ones_run():
     p = compute.ComputePool(workers=1, budget_s=30.0, quick=True)
     try:

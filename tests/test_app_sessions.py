@@ -54,6 +54,29 @@ def test_destroyed_dashboard_is_garbage_collected(sched):
     assert sched.stats()["sessions"] == 0
 
 
+def test_a_session_closed_before_its_page_was_ready_is_garbage_collected(sched):
+    """The tab closed before the browser reported the document ready: Panel's ``onload``
+    registry still holds the dashboard's callback under the document (a value leading back to
+    its own weak key); the session-destroyed callback must drop it, or the dashboard lives on."""
+    from types import SimpleNamespace
+
+    import panel as pn
+    from bokeh.document import Document
+
+    from app.main import Dashboard
+
+    d = Dashboard(query={}, sched=sched)
+    d.__panel__()
+    doc = Document()
+    d._doc = doc  # as served: the dashboard holds its document
+    pn.state._onload[doc] = [(d._on_loaded, False)]  # what pn.state.onload registered
+    ref = weakref.ref(d)
+    d._destroyed(SimpleNamespace(_document=doc))
+    del d, doc
+    gc.collect()
+    assert ref() is None
+
+
 # --- the Monte Carlo estimate: failures / trials inside the scan, as the library -----------
 OUTSIDE = {"scan_radius": 1500.0, "track_pitch": 400.0, "lsd": 0.0}  # ~23 % outside, no jitter
 
