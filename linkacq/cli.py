@@ -23,12 +23,13 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import param
 
-from .scenario import Choice, Count, Quantity, Scenario, ScenarioError, parameter_names
+from .scenario import (ACQUISITION_TIME_PARAMETERS, Choice, Count, Quantity, Scenario,
+                       ScenarioError, parameter_names)
 
 __all__ = ["CLIError", "add_scenario_arguments", "emit", "int_arg", "main", "scenario_from_args"]
 
 #: Sub-command modules, in the order they appear in ``linkacq --help``.
-COMMAND_MODULES = ["analytic", "mc", "sweep", "figures", "serve"]
+COMMAND_MODULES = ["analytic", "acqtime", "mc", "sweep", "figures", "serve"]
 
 
 class CLIError(Exception):
@@ -89,8 +90,13 @@ def _quantity_arg(flag: str, p) -> Callable[[str], Any]:
     return parse
 
 
-def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence[str] = ()) -> None:
-    """Add ``--preset``, ``--scenario``, ``--psd-file`` and one flag per scenario parameter."""
+def add_scenario_arguments(parser: argparse.ArgumentParser, *, exclude: Sequence[str] = (),
+                           acquisition_time: bool = False) -> None:
+    """Add ``--preset``, ``--scenario``, ``--psd-file`` and one flag per scenario parameter
+    (those of the acquisition time, ``--rescan`` …, only with ``acquisition_time``: no other
+    command uses them)."""
+    if not acquisition_time:
+        exclude = (*exclude, *ACQUISITION_TIME_PARAMETERS)
     g = parser.add_argument_group("scenario (units as in docs/conventions.md)")
     g.add_argument("--preset", help="start from a preset: " + ", ".join(_preset_names()))
     g.add_argument("--scenario", metavar="FILE",

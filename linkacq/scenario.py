@@ -324,6 +324,20 @@ class Scenario(param.Parameterized):
                              cli="--target", log_scale=True, label="Required P_fail",
                              doc="Required failure probability (default 0.27 % = 3σ).")
 
+    # --- acquisition time and re-scans (linkacq.acqtime) --------------------------------
+    rescan_policy = Choice(objects=["restart", "continue"], default="restart", cli="--rescan",
+                           label="Re-scan after a miss",
+                           doc="restart: after a missed scan the beam returns to the centre (in "
+                               "reset_time) and scans again; continue: it reverses at R_max and "
+                               "spirals back in, then out again.")
+    reset_time = Quantity(0.0, bounds=(0.0, 1e7), softbounds=(0.0, 1000.0), unit="s",
+                          symbol="T_reset", cli="--reset-time", label="Reset time T_reset",
+                          doc="Time to return to the centre before a restarted scan "
+                              "(rescan_policy = restart).")
+    max_scans = Count(10, bounds=(1, 1000), cli="--max-scans", label="Scans at most",
+                      doc="Number of scans (outward or inward passes) made before the "
+                          "acquisition is given up.")
+
     def __init__(self, **params):
         unknown = sorted(set(params) - set(parameter_names()))
         if unknown:
@@ -573,8 +587,9 @@ SHAPE_USES = {
 
 
 def not_applicable(scenario) -> dict[str, str]:
-    """Spectrum parameters that the scenario's ``psd_shape`` and ``level_kind`` do not use,
-    each with the reason (for the CLI to refuse a flag that would be silently ignored)."""
+    """Spectrum parameters that the scenario's ``psd_shape`` and ``level_kind`` do not use (and
+    the reset time where the re-scan policy has none), each with the reason (for the CLI to
+    refuse a flag that would be silently ignored)."""
     out = {}
     shape, level = scenario.psd_shape, scenario.level_kind
     for name in SPECTRUM_PARAMETERS:
@@ -586,7 +601,14 @@ def not_applicable(scenario) -> dict[str, str]:
             out[name] = "the level is set by lsd (level_kind = 'lsd'); level_kind = 'rms' uses it"
         elif name == "lsd" and level != "lsd":
             out[name] = "the level is set by rms (level_kind = 'rms'); level_kind = 'lsd' uses it"
+    if scenario.rescan_policy != "restart":
+        out["reset_time"] = (f"rescan_policy = {scenario.rescan_policy!r} does not return to the "
+                             "centre (used by 'restart')")
     return out
+
+
+#: Parameters of the acquisition time only (:mod:`linkacq.acqtime`): flags of ``linkacq time``.
+ACQUISITION_TIME_PARAMETERS = ("rescan_policy", "reset_time", "max_scans")
 
 
 def _preset_key(name: str) -> str:
