@@ -23,6 +23,7 @@ import numpy as np
 from app import plots
 from app.curves import P_FLOOR, ViewData
 from linkacq.figures import FIGURES, Table
+from linkacq.figures import series as S
 
 hv.extension("matplotlib", logo=False)
 
@@ -42,9 +43,9 @@ def _color(name: str) -> str:
         return BLACK
     if "1/f" in n:
         return GREEN
-    if "2 s" in n or "2 tracks" in n or "approximation" in n:
+    if "2 s" in n or S.TRACKS_2 in n or "approximation" in n:
         return RED
-    if "1 s" in n or "8 tracks" in n or "lim" in n:
+    if "1 s" in n or S.TRACKS_8 in n or "lim" in n:
         return BLUE
     if "nlpm" in n:
         return RED
@@ -166,11 +167,11 @@ def _mark_x(t, name, panel):
 
 # ------------------------------------------------------------------------------------------
 def fig1(t: Table):
-    a = t.get("intensity", "a", sort=False)
+    a = t.get(S.INTENSITY, "a", sort=False)
     xs, ys = np.unique(a["x"]), np.unique(a["y"])
     img = a["z"].reshape(xs.size, ys.size)  # rows x, columns y (meshgrid 'ij')
-    b = t.get("R_d(n), y_int = w/2", "b")
-    y_int = float(t.get("integration path", "a")["y"].max())
+    b = t.get(S.RD_N, "b")
+    y_int = float(t.get(S.INTEGRATION_PATH, "a")["y"].max())
     edges = list(np.arange(0, 6) * y_int)
     stair_y = np.repeat(np.arange(0, 7) * y_int, 2)[1:-1]
     stair_x = np.repeat(b["y"], 2)
@@ -179,16 +180,16 @@ def fig1(t: Table):
     vd.curves["+R_d(n)"] = (stair_y, stair_x)
     vd.curves["−R_d(n)"] = (stair_y, -stair_x)
     beam = plots.beam_overlay(vd, backend="matplotlib")
-    path = t.get("integration path", "a")
+    path = t.get(S.INTEGRATION_PATH, "a")
     arrow = hv.Curve((path["y"], path["x"]), label="integration path (x = R_d)").opts(
         color=RED, linewidth=3)
     target = hv.Points(([0.0], [1.0]), label="receiving SC").opts(color="white", s=60,
                                                                     edgecolor="black")
     left = (beam * arrow * target).opts(title="(a) intensity I/I₀, windows and ±R_d(n)",
                                         fig_size=FIG_SIZE, legend_position="bottom_right")
-    c = t.get("R_d(n), y_int = R_d/50 (T_int → 0)", "c")
-    circ = t.get("circle of radius R_d", "c")
-    fine = (hv.Curve((c["x"], c["y"]), label="R_d(n), y_int = R_d/50 (T_int → 0)")
+    c = t.get(S.RD_N_FINE, "c")
+    circ = t.get(S.CIRCLE, "c")
+    fine = (hv.Curve((c["x"], c["y"]), label=S.RD_N_FINE)
             .opts(color=YELLOW, linewidth=2)
             * hv.Curve((circ["x"], circ["y"]), label="circle of radius R_d (HSM)")
             .opts(color=BLACK, linestyle=":"))
@@ -200,7 +201,7 @@ def fig1(t: Table):
 
 
 def fig2(t: Table):
-    names = ["2 tracks", "8 tracks", "drift +R_d/4 (beam outward)", "drift −R_d/4 (beam inward)"]
+    names = [S.TRACKS_2, S.TRACKS_8, S.DRIFT_OUT, S.DRIFT_IN]
     base = _sweep(t, "rms", names, x_label="jitter RMS σ [µrad]", hlines={"0.27 %": 0.0027})
     return _compose(base, [], "P_fail vs σ, D_t = 0.8 R_d (R_d = 135 µrad)", legend="bottom_right")
 
@@ -213,8 +214,8 @@ def fig3(t: Table):
             if name.startswith("track"):
                 d = t.get(name, row)
                 layers.append(hv.Curve((d["x"], d["y"]), "r", "I/I₀").opts(color=BLUE))
-        peaks = np.unique(t.get("peak", row)["x"])
-        edges = np.unique(t.get("detection radius", row)["x"])
+        peaks = np.unique(t.get(S.PEAK, row)["x"])
+        edges = np.unique(t.get(S.DETECTION_RADIUS, row)["x"])
         for p in peaks:
             layers.append(hv.VLine(p).opts(color=BLACK, linewidth=1.2))
         for e in edges:
@@ -232,22 +233,22 @@ def fig3(t: Table):
 
 
 def fig4(t: Table):
-    names = ["uncorrelated limit P_uc (Eq. 6)", "P_uc [1 − r_xx(T_rev)] (approximation)",
-             "exact AR(1) track chain (frozen passages)"]
+    names = [S.P_UC, S.HEURISTIC,
+             S.AR1_CHAIN]
     base = _sweep(t, "gamma", names, x_label="scan speed γ [µrad/s]",
-                  vlines={"γ_min": _mark_x(t, "γ_min (Eq. 11)", "mark")})
-    return _compose(base, [_mc(t, "MC HSM 1 dof", view="gamma"),
-                           _mc(t, "MC HSM 2 dof", view="gamma")],
+                  vlines={"γ_min": _mark_x(t, S.GAMMA_MIN, "mark")})
+    return _compose(base, [_mc(t, S.MC_HSM_1DOF, view="gamma"),
+                           _mc(t, S.MC_HSM_2DOF, view="gamma")],
                     "M2, Lorentzian f_r = 1 Hz, HSM", logx=True)
 
 
 def fig5(t: Table):
     a = []
-    for name, style in (("low-frequency jitter", "--"), ("with high-frequency jitter", "-")):
-        d = t.get(f"SC offset, {name}", "a")
+    for name, style in ((S.LOW_JITTER, "--"), (S.HIGH_JITTER, "-")):
+        d = t.get(S.sc_offset(name), "a")
         a.append(hv.Curve((d["x"], d["y"]), "t [s]", "SC offset from track [µrad]",
                           label=name).opts(color=BLUE, linestyle=style))
-    r = t.get("R_d(n) of the windows", "a")
+    r = t.get(S.WINDOW_RADII, "a")
     for x, rad in zip(r["x"], r["y"]):
         a.append(hv.Curve(([x - 0.5, x + 0.5], [rad, rad]), "t [s]", "SC offset from track [µrad]"
                           ).opts(color=RED, linewidth=2.5))
@@ -264,13 +265,13 @@ def fig5(t: Table):
         d = t.get(name, "b")
         b.append(hv.Curve((d["x"], d["y"]), "along-track y [µrad]", "beam offset [µrad]",
                           label=name).opts(color=BLUE if "= 1" in name else GREY))
-    rd = float(t.get("beam path, f = 1 f_crit", "b")["x"].max())
+    rd = float(t.get(S.beam_path(1), "b")["x"].max())
     b.append(hv.Points(([0.0], [0.0]), label="SC").opts(color=BLACK, s=50))
     b.append(hv.HSpan(-rd, rd).opts(facecolor=GREEN, alpha=0.15))
     pb = hv.Overlay(b).opts(title="(b) passage region |y| ≤ R_d", fig_size=FIG_SIZE,
                             legend_position="bottom_left")
-    fr = t.get("fraction of phases sweeping the SC", "b-fraction")
-    pc = (hv.Curve((fr["x"], fr["y"]), "f / f_crit", "fraction of phases sweeping the SC")
+    fr = t.get(S.SWEEP_FRACTION, "b-fraction")
+    pc = (hv.Curve((fr["x"], fr["y"]), "f / f_crit", S.SWEEP_FRACTION)
           .opts(color=BLUE, marker="o", ms=3) * hv.VLine(1.0).opts(color=RED, linestyle="--")
           ).opts(title="(b') swept for every phase from f = f_crit on", fig_size=FIG_SIZE,
                  show_grid=True)
@@ -279,8 +280,8 @@ def fig5(t: Table):
 
 def fig6(t: Table):
     pats = []
-    for panel, name in (("a", "BLWGN f_cut = 50 mHz"), ("b", "1/f² f_r = 50 mHz")):
-        n = t.get("nominal spiral", panel, sort=False)
+    for panel, name in (("a", S.PATTERN_BLWGN), ("b", S.PATTERN_LORENTZ)):
+        n = t.get(S.NOMINAL_SPIRAL, panel, sort=False)
         j = t.get(name, panel, sort=False)
         pats.append((hv.Path([np.column_stack([n["x"], n["y"]])], ["x", "y"],
                              label="nominal").opts(color=GREY, linewidth=0.6)
@@ -288,14 +289,14 @@ def fig6(t: Table):
                      .opts(color=BLUE if panel == "a" else GREEN, linewidth=0.8))
                     .opts(title=f"({panel}) {name}", aspect="equal", fig_size=FIG_SIZE,
                           legend_position="top_right", xlabel="x [µrad]", ylabel="y [µrad]"))
-    lz = t.get("ACF 1/f² (Wiener–Khinchin)", "c")
-    tp = _mark_x(t, "T_pass", "c")
+    lz = t.get(S.acf_theory(S.LORENTZ), "c")
+    tp = _mark_x(t, S.T_PASS, "c")
     # (app.plots.acf_overlay draws a log-τ view; here the paper's linear τ with the T_pass band)
-    layers = [hv.Curve((lz["x"], lz["y"]), "tau", "rho", label="ACF 1/f² (Wiener–Khinchin)")
+    layers = [hv.Curve((lz["x"], lz["y"]), "tau", "rho", label=S.acf_theory(S.LORENTZ))
               .opts(color=GREEN), hv.VSpan(0, tp).opts(facecolor=RED, alpha=0.15),
               hv.VLine(tp).opts(color=RED, linestyle="--")]
-    for name, c in (("ACF BLWGN (Wiener–Khinchin)", BLUE), ("ACF BLWGN (generated series)", BLUE),
-                    ("ACF 1/f² (generated series)", GREEN)):
+    for name, c in ((S.acf_theory(S.BLWGN), BLUE), (S.acf_generated(S.BLWGN), BLUE),
+                    (S.acf_generated(S.LORENTZ), GREEN)):
         d = t.get(name, "c")
         el = (hv.Scatter((d["x"], d["y"]), "tau", "rho", label=name).opts(color=c, s=8)
               if "generated" in name else
@@ -304,8 +305,8 @@ def fig6(t: Table):
     pc = hv.Overlay(layers).opts(title="(c) ACFs; red band: T_pass = 4 s", xlabel="τ [s]", ylabel="ρ(τ)",
                                  fig_size=FIG_SIZE, legend_position="top_right", logx=False,
                                  fontsize={"legend": 6, "title": 8})
-    th = t.get("PSD theory", "d")
-    w = t.get("PSD 1/f² pattern (Welch)", "d")
+    th = t.get(S.PSD_THEORY, "d")
+    w = t.get(S.PSD_WELCH, "d")
     vd = ViewData(view="spectrum", x_label="f [Hz]", y_label="PSD [µrad²/Hz]")
     vd.curves["PSD S₁(f)"] = (th["x"], th["y"])
     vd.vlines["f_r"] = 0.05
@@ -321,11 +322,11 @@ def fig6(t: Table):
 def fig7(t: Table):
     out = []
     for panel in t.panels():
-        base = _sweep(t, "rms", ["analytic (Eq. 6)"], panel, x_label="jitter RMS σ [µrad]")
-        layers = [_mc(t, n, panel, "rms") for n in ("LIM BLWGN", "NLPM BLWGN", "NLPM 1/f²")
+        base = _sweep(t, "rms", [S.EQ6], panel, x_label="jitter RMS σ [µrad]")
+        layers = [_mc(t, n, panel, "rms") for n in (S.LIM_BLWGN, S.NLPM_BLWGN, S.NLPM_LORENTZ)
                   if t.has(n, panel)]
-        if t.has("exact LIM (correlated windows)", panel):
-            layers.append(_exact_points(t, "exact LIM (correlated windows)", panel))
+        if t.has(S.EXACT_LIM, panel):
+            layers.append(_exact_points(t, S.EXACT_LIM, panel))
         out.append(_compose(base, layers, panel, panel=True))
     return hv.Layout(out).cols(3).opts(fig_inches=(12, 4.6), sublabel_format="",
                                        backend="matplotlib")
@@ -348,13 +349,13 @@ def _exact_points(t, name, panel=None):
 
 def _fcut_panel(t, panel, title, mc_names, curve_names, logy=True, marks="mark", t_ints=(1, 2),
                 multi=False, exact=()):
-    vl = {"f_crit": _mark_x(t, "f_crit", marks)} if t.has("f_crit", marks) else {}
+    vl = {"f_crit": _mark_x(t, S.F_CRIT, marks)} if t.has(S.F_CRIT, marks) else {}
     for ti in t_ints:
-        if t.has(f"f_ny ({ti} s)", marks):
-            vl[f"f_ny {ti} s"] = _mark_x(t, f"f_ny ({ti} s)", marks)
+        if t.has(S.f_ny(ti), marks):
+            vl[f"f_ny {ti} s"] = _mark_x(t, S.f_ny(ti), marks)
     for dof in (1, 2):
-        if t.has(f"f_min ({dof} dof)", marks):
-            vl[f"f_min {dof} dof"] = _mark_x(t, f"f_min ({dof} dof)", marks)
+        if t.has(S.f_min(dof), marks):
+            vl[f"f_min {dof} dof"] = _mark_x(t, S.f_min(dof), marks)
     names = [n for n in curve_names if t.has(n, panel)]
     base = _sweep(t, "fcut", names, panel, x_label="f_cut [Hz]", vlines=vl)
     layers = [_mc(t, n, panel) for n in mc_names if t.has(n, panel)]
@@ -366,18 +367,17 @@ def _fcut_panel(t, panel, title, mc_names, curve_names, logy=True, marks="mark",
 
 
 def fig8(t: Table):
-    mc = ["LIM 1 s", "LIM 2 s", "NLPM-1dof 1 s", "NLPM-1dof 2 s", "HSM-1dof"]
-    curves = ["analytic (σ up to f_crit)", "window product, 4 windows (1 s)",
-              "window product, 2 windows (2 s)"]
-    exact = [n for n in t.series_names() if n.startswith("exact LIM")]
+    mc = [S.lim(1), S.lim(2), S.nlpm(1, 1), S.nlpm(1, 2), S.HSM_1DOF]
+    curves = [S.ANALYTIC_FCRIT, S.window_product(4, 1), S.window_product(2, 2)]
+    exact = [n for n in t.series_names() if n.startswith(S.EXACT_LIM)]
     return _fcut_panel(t, None, "M1, LSD 124 µrad/√Hz, fixed R_d", mc, curves, exact=exact)
 
 
 def fig9(t: Table):
-    mc = ["NLPM-1dof 1 s", "NLPM-2dof 1 s", "NLPM-1dof 2 s", "NLPM-2dof 2 s", "HSM-1dof"]
-    log = _fcut_panel(t, None, "NLPM 1-dof vs 2-dof (log)", mc, ["analytic (σ up to f_crit)"])
+    mc = [S.nlpm(1, 1), S.nlpm(2, 1), S.nlpm(1, 2), S.nlpm(2, 2), S.HSM_1DOF]
+    log = _fcut_panel(t, None, "NLPM 1-dof vs 2-dof (log)", mc, [S.ANALYTIC_FCRIT])
     lin = _fcut_panel(t, None, "NLPM 1-dof vs 2-dof (linear, as the paper)", mc,
-                      ["analytic (σ up to f_crit)"], logy=False)
+                      [S.ANALYTIC_FCRIT], logy=False)
     return hv.Layout([lin, log]).cols(2)
 
 

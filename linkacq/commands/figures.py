@@ -4,7 +4,8 @@
                     [--executor SPEC | --dask ADDR]
 
 writes ``figN.csv`` (tidy plotted data), ``figN.png``, ``report.md``, ``meta.json`` and
-``claims.json`` into DIR.  The data and the claims come from :mod:`linkacq.figures`; the PNGs
+``claims.json`` into DIR, and exits with status 1 (naming them) when Monte Carlo points,
+exact-LIM values, claim evaluations or the rendering failed.  The data and the claims come from :mod:`linkacq.figures`; the PNGs
 are drawn by ``python -m app.figures_render DIR`` in a subprocess, so that the core package
 never imports a plotting library.  ``--quick`` uses few points and trials (a few minutes on two
 cores); the default uses 6E4 trials per Monte Carlo point, as the seed.  The Monte Carlo runs
@@ -156,15 +157,17 @@ def _run(args) -> int:
     meta["render"] = "skipped (--no-render)" if args.no_render else _render(args.out)
     meta["elapsed_s"] = time.perf_counter() - t0
     text, summary = figures.finish(args.out, meta)
-    n = {"agrees": 0, "differs": 0, "inconclusive": 0}
-    for cl in summary["claims"].values():
-        for c in cl:
-            n[c["verdict"]] += 1
-    n_expl = sum(c["label"].startswith("differs: explained") for cl in summary["claims"].values()
-                 for c in cl)
-    print(f"wrote {args.out}/report.md: {len(meta['figures'])} figures, claims {n['agrees']} "
-          f"agree / {n['differs']} differ ({n_expl} explained) / {n['inconclusive']} inconclusive, "
-          f"{len(summary['quoted'])} quoted numbers; {meta['elapsed_s']:.1f} s "
-          f"(Monte Carlo {meta['mc_elapsed_s']:.1f} s, {meta['mc_points']} points); "
-          f"rendering: {meta['render']}")
+    drawn = meta.get("mc_trials_drawn")
+    print(f"wrote {args.out}/report.md: {len(meta['figures'])} figures; "
+          f"{meta['elapsed_s']:.1f} s (Monte Carlo {meta['mc_elapsed_s']:.1f} s, "
+          f"{meta['mc_points']} points, {drawn:,} trials drawn, {meta['mc_trials']:,} inside the "
+          f"scan); rendering: {meta['render']}")
+    for line in figures.headline(summary["counts"]):
+        print(line)
+    if summary["failures"]:
+        print(f"linkacq figures: {len(summary['failures'])} failure(s), the report is "
+              "incomplete:", file=sys.stderr)
+        for line in summary["failures"]:
+            print(f"  {line[:300]}", file=sys.stderr)
+        return 1
     return 0
