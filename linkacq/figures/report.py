@@ -20,7 +20,8 @@ VERDICTS = ("agrees", "differs", "inconclusive")
 
 
 def _claim_row(c: Claim) -> dict:
-    return dict(key=c.key, kind=c.kind, verdict=c.verdict, label=c.label,
+    return dict(key=c.key, paper=c.paper, kind=c.kind, verdict=c.verdict, label=c.label,
+                numbers=c.numbers_text(),
                 explanation=c.explanation, unexplained=c.unexplained if c.verdict == "differs" else "")
 
 

@@ -1,0 +1,151 @@
+"""Generated blocks of the repository's docs, from a committed run's ``claims.json`` and
+``meta.json`` (``docs/full-run/``): no number about the reproduction is typed in by hand.
+
+A block is the text between ``<!-- generated: NAME -->`` and ``<!-- end generated -->`` in
+README.md, docs/reproduction.md and docs/full-run/README.md; :func:`update` rewrites every
+block from the run, :func:`stale` lists the files whose committed blocks differ from what the
+run gives (``tests/test_figures_docs.py`` fails on them).  ``python scripts/gen_docs.py``
+rewrites them; ``--check`` only reports.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+
+from .report import headline
+
+__all__ = ["BLOCKS", "DOC_FILES", "RUN_DIR", "render_blocks", "stale", "update"]
+
+#: The committed run the docs quote, relative to the repository root.
+RUN_DIR = "docs/full-run"
+#: Files with generated blocks, relative to the repository root.
+DOC_FILES = ("README.md", "docs/reproduction.md", "docs/full-run/README.md")
+
+_BLOCK = re.compile(r"(<!-- generated: ([\w-]+) -->\n)(.*?)(<!-- end generated -->)", re.S)
+
+
+def _n(x: float) -> str:
+    return f"{x:,.0f}" if abs(x) >= 100 else f"{x:.1f}"
+
+
+def _run_line(meta: dict) -> str:
+    drawn = meta.get("mc_trials_drawn")
+    drawn_text = f"{drawn:,} trials drawn, " if drawn is not None else ""
+    return (f"seed {meta['seed']}, {meta['trials_per_point']:,} trials per Monte Carlo point, "
+            f"{meta['mc_points']} points ({drawn_text}{meta['mc_trials']:,} with the target "
+            f"inside the scan)")
+
+
+def _summary(claims: dict, meta: dict) -> str:
+    lines = [f"Run: {_run_line(meta)}. Its report: {_time_line(meta)}.", ""]
+    lines += [f"- {s}" for s in headline(claims["counts"])]
+    if claims.get("failures"):
+        lines += ["", f"**{len(claims['failures'])} failure(s)**: the run is incomplete."]
+    return "\n".join(lines)
+
+
+def _time_line(meta: dict) -> str:
+    out = (f"{_n(meta['elapsed_s'])} s in all (Monte Carlo {_n(meta['mc_elapsed_s'])} s for "
+           f"{meta['mc_points'] - meta.get('mc_resumed', 0)} new points, exact correlated-window "
+           f"LIM {_n(meta.get('exact_s', 0.0))} s) on {meta['cpu_count']} CPUs")
+    if meta.get("mc_resumed"):
+        out += (f"; {meta['mc_resumed']} points resumed from `points.jsonl`, the Monte Carlo "
+                f"of all {meta['mc_points']} points took {_n(meta['mc_elapsed_total_s'])} s "
+                "when they were made")
+    return out
+
+
+def _claims_table(claims: dict, meta: dict, figures=None) -> str:
+    lines = ["| figure | claim (paper) | kind | linkacq numbers | verdict |",
+             "|---|---|---|---|---|"]
+    for n, rows in claims["claims"].items():
+        if figures and int(n) not in figures:
+            continue
+        for c in rows:
+            nums = c.get("numbers", "").replace("|", "/")
+            lines.append(f"| {n} | {c['paper']} | {c['kind']} | {nums} | {c['label']} |")
+    return "\n".join(lines)
+
+
+def _quoted_table(claims: dict, meta: dict) -> str:
+    lines = ["| quantity | kind | paper | linkacq | verdict |", "|---|---|---|---|---|"]
+    for q in claims["quoted"]:
+        unit = f" {q['unit']}" if q.get("unit") else ""
+        lines.append(f"| {q['quantity']} | {q['kind']} | {q['paper']:g}{unit} | "
+                     f"{q['value']:.4g}{unit} | {q['verdict']} |")
+    return "\n".join(lines)
+
+
+def _runtime_row(claims: dict, meta: dict) -> str:
+    return ("| run | machine | wall time |\n|---|---|---|\n"
+            f"| default, all figures ([`docs/full-run/`](full-run/README.md)): "
+            f"{_run_line(meta)} | {meta['cpu_count']} CPUs ({meta['machine']}), "
+            f"{meta['workers']} workers | {_time_line(meta)} |")
+
+
+def _readme(claims: dict, meta: dict) -> str:
+    c = claims["counts"]["claims"]
+    return (f"A full-statistics run of every figure ({_run_line(meta)}) is in "
+            f"[`docs/full-run/`](docs/full-run/README.md): {_time_line(meta)}. Its verdicts: "
+            f"reproduced {c['reproduced']['agrees']} agree / {c['reproduced']['differs']} differ; "
+            f"statistical {c['statistical']['agrees']} agree / {c['statistical']['differs']} "
+            f"differ / {c['statistical']['inconclusive']} inconclusive; "
+            f"{c['consistency']['agrees']} consistency checks (not counted).")
+
+
+#: name → function(claims.json, meta.json) → the block's markdown.
+BLOCKS = {
+    "full-run-summary": _summary,
+    "full-run-claims": _claims_table,
+    "full-run-fig10": lambda c, m: _claims_table(c, m, figures={10}),
+    "full-run-quoted": _quoted_table,
+    "full-run-runtime": _runtime_row,
+    "readme-full-run": _readme,
+}
+
+
+def _load(root):
+    run = os.path.join(root, RUN_DIR)
+    with open(os.path.join(run, "claims.json"), encoding="utf-8") as fh:
+        claims = json.load(fh)
+    with open(os.path.join(run, "meta.json"), encoding="utf-8") as fh:
+        meta = json.load(fh)
+    return claims, meta
+
+
+def render_blocks(text: str, claims: dict, meta: dict) -> str:
+    """``text`` with every generated block rewritten; an unknown block name is an error."""
+    def sub(m):
+        name = m.group(2)
+        if name not in BLOCKS:
+            raise ValueError(f"generated block {name!r}: not one of {', '.join(BLOCKS)}")
+        return m.group(1) + BLOCKS[name](claims, meta).rstrip("\n") + "\n" + m.group(4)
+
+    return _BLOCK.sub(sub, text)
+
+
+def _each(root):
+    claims, meta = _load(root)
+    for rel in DOC_FILES:
+        path = os.path.join(root, rel)
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+        yield rel, path, text, render_blocks(text, claims, meta)
+
+
+def stale(root) -> list[str]:
+    """Files (relative to ``root``) whose generated blocks differ from the committed run."""
+    return [rel for rel, _, old, new in _each(root) if old != new]
+
+
+def update(root) -> list[str]:
+    """Rewrite the generated blocks from the committed run; return the files changed."""
+    changed = []
+    for rel, path, old, new in _each(root):
+        if old != new:
+            with open(path, "w", encoding="utf-8") as fh:
+                fh.write(new)
+            changed.append(rel)
+    return changed
