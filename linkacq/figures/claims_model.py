@@ -128,8 +128,7 @@ def _claims4(t: Table) -> list[Claim]:
         out.append(Claim(4, "uncorrelated", "At low scan speed the MC approaches the "
                          "uncorrelated limit P_uc", v,
                          {"P_uc": p_uc, "MC at lowest γ": float(d["y"][i0[0]])},
-                         f"95 % interval within ±{MARGIN_FAIR:.0%} of P_uc; HSM with rough "
-                         "(Lorentzian) jitter also profits from jitter within a passage",
+                         f"equivalence: the 95 % interval within ±{MARGIN_FAIR:.0%} of P_uc",
                          kind="statistical"))
     return out
 

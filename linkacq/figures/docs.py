@@ -14,7 +14,12 @@ import json
 import os
 import re
 
+import numpy as np
+
+from . import series as S
 from .report import headline
+from .table import Table
+from .verdicts import MARGIN_EQUAL, equivalence, fmt, interp_log
 
 __all__ = ["BLOCKS", "DOC_FILES", "RUN_DIR", "render_blocks", "stale", "update"]
 
@@ -23,6 +28,7 @@ RUN_DIR = "docs/full-run"
 #: Files with generated blocks, relative to the repository root.
 DOC_FILES = ("README.md", "docs/reproduction.md", "docs/full-run/README.md")
 
+_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 _BLOCK = re.compile(r"(<!-- generated: ([\w-]+) -->\n)(.*?)(<!-- end generated -->)", re.S)
 
 
@@ -78,9 +84,15 @@ def _quoted_table(claims: dict, meta: dict) -> str:
     return "\n".join(lines)
 
 
+def _resumed_note(meta: dict) -> str:
+    if meta.get("mc_resumed") and meta["mc_resumed"] == meta["mc_points"]:
+        return " (every point resumed from `points.jsonl`: no Monte Carlo in this run)"
+    return ""
+
+
 def _runtime_row(claims: dict, meta: dict) -> str:
     return ("| run | machine | wall time |\n|---|---|---|\n"
-            f"| default, all figures ([`docs/full-run/`](full-run/README.md)): "
+            f"| default, all figures{_resumed_note(meta)} ([`docs/full-run/`](full-run/README.md)): "
             f"{_run_line(meta)} | {meta['cpu_count']} CPUs ({meta['machine']}), "
             f"{meta['workers']} workers | {_time_line(meta)} |")
 
@@ -95,6 +107,21 @@ def _readme(claims: dict, meta: dict) -> str:
             f"{c['consistency']['agrees']} consistency checks (not counted).")
 
 
+def _readme_exact(claims: dict, meta: dict, root: str = "") -> str:
+    """README's example of the exact correlated-window LIM, from the run's fig8.csv (M1,
+    f_cut 50 mHz, T_int 1 s) with the equivalence test of the MC against it."""
+    t = Table.from_csv(os.path.join(root or _ROOT, RUN_DIR, "fig8.csv"))
+    mc, ex, an = t.get(S.lim(1)), t.get(S.exact_lim(1)), t.get(S.ANALYTIC_FCRIT)
+    i = int(np.flatnonzero(np.isclose(mc["x"], 0.05))[0])
+    j = int(np.flatnonzero(np.isclose(ex["x"], 0.05))[0])
+    eq6 = interp_log(an["x"], an["y"], 0.05)
+    v, _ = equivalence({k: a[i:i + 1] for k, a in mc.items()}, ex["y"][j:j + 1], MARGIN_EQUAL)
+    return (f"(e.g. M1, f_cut 50 mHz, T_int 1 s, in the committed full run: exact "
+            f"{fmt(ex['y'][j])}, Eq. 6 {fmt(eq6)}, MC {fmt(mc['y'][i])} with 95 % interval "
+            f"[{fmt(mc['y_lo'][i])}, {fmt(mc['y_hi'][i])}]; the MC's equivalence to the exact "
+            f"value within ±{MARGIN_EQUAL:.0%}: {v}).")
+
+
 #: name → function(claims.json, meta.json) → the block's markdown.
 BLOCKS = {
     "full-run-summary": _summary,
@@ -103,6 +130,7 @@ BLOCKS = {
     "full-run-quoted": _quoted_table,
     "full-run-runtime": _runtime_row,
     "readme-full-run": _readme,
+    "readme-exact-lim": _readme_exact,
 }
 
 
