@@ -22,7 +22,8 @@ def _claims1(t: Table) -> list[Claim]:
     r2 = float(np.interp(2.0, b["x"], b["y"]))
     out = [Claim(1, "rd2", "R_d(2) = 0.74 R_d for the second window (R_d = waist)",
                  "agrees" if abs(r2 - 0.74) <= 0.0125 else "differs", {"R_d(2)/R_d": r2},
-                 "Eq. 2 with y_int = γ T_int = w/2 (M1)", kind="reproduced")]
+                 "Eq. 2 with y_int = γ T_int = w/2 (M1); agrees within ±0.0125",
+                 kind="reproduced")]
     dec = bool(np.all(np.diff(b["y"][b["y"] > 0]) < 0))
     out.append(Claim(1, "rd-decreasing", "Later windows have smaller detection radii",
                      "agrees" if dec else "differs",
@@ -31,7 +32,8 @@ def _claims1(t: Table) -> list[Claim]:
     circ = t.get(S.CIRCLE, "c")
     dev = float(np.max(np.abs(c["y"] - circ["y"])[circ["y"] > 0.3]))
     out.append(Claim(1, "hsm-circle", "For T_int → 0 the R_d(n) approach a circle (HSM)",
-                     "agrees" if dev < 0.02 else "differs", {"max |R_d(n) − circle| [R_d]": dev}))
+                     "agrees" if dev < 0.02 else "differs", {"max |R_d(n) − circle| [R_d]": dev},
+                     "agrees below 0.02 R_d"))
     return out
 
 
@@ -165,11 +167,13 @@ def _claims6(t: Table) -> list[Claim]:
         gen = t.get(S.acf_generated(name), "c")
         dev = float(np.max(np.abs(gen["y"] - np.interp(gen["x"], wk["x"], wk["y"]))))
         out.append(Claim(6, f"acf-{name}", f"Generated {name} series have the theoretical ACF",
-                         "agrees" if dev < 0.08 else "differs", {"max |ACF diff|": dev}))
+                         "agrees" if dev < 0.08 else "differs", {"max |ACF diff|": dev},
+                         "agrees below 0.08"))
     b = t.get(S.acf_theory(S.BLWGN), "c")
     rb = float(np.interp(tp, b["x"], b["y"]))
     out.append(Claim(6, "blwgn-wide", "BLWGN (50 mHz): ACF wider than T_pass = 4 s, windows fully "
-                     "correlated", "agrees" if rb > 0.5 else "differs", {"ρ_BLWGN(T_pass)": rb}))
+                     "correlated", "agrees" if rb > 0.5 else "differs", {"ρ_BLWGN(T_pass)": rb},
+                     "agrees above 0.5"))
     lz = t.get(S.acf_theory(S.LORENTZ), "c")
     rl = float(np.interp(tp, lz["x"], lz["y"]))
     reading = E.erratum7(100 * rl)
@@ -177,13 +181,14 @@ def _claims6(t: Table) -> list[Claim]:
                      "passage", "agrees" if abs(rl - 0.6) <= 0.05 else "differs",
                      {"ρ_1/f²(T_pass)": rl,
                       "τ where ρ = 0.6 [s]": float(np.interp(-0.6, -lz["y"], lz["x"]))},
-                     reading.text, unexplained="erratum 7 does not account for it"))
+                     f"agrees within ±0.05; {reading.text}",
+                     unexplained="erratum 7 does not account for it"))
     w, th = t.get(S.PSD_WELCH, "d"), t.get(S.PSD_THEORY, "d")
     band = (w["x"] >= 0.01) & (w["x"] <= 1.0)
     med = float(np.median(np.abs(np.log10(w["y"][band] / th["y"][band]))))
     out.append(Claim(6, "psd", "PSD of the generated 1/f² pattern agrees with theory",
                      "agrees" if med < 0.1 else "differs",
-                     {"median |log10(Welch/theory)| (0.01–1 Hz)": med}))
+                     {"median |log10(Welch/theory)| (0.01–1 Hz)": med}, "agrees below 0.1 dex"))
     return out
 
 
