@@ -58,10 +58,10 @@ def _claims2(t: Table) -> list[Claim]:
                       "P(−)/P(0) at 0.4 R_d": interp_log(dn["x"], dn["y"], 0.4 * RD) /
                       interp_log(s, eight["y"], 0.4 * RD)}))
     tol = crossing(up["x"], up["y"], 0.0027) / RD
-    reading = E.erratum5(up["x"], up["y"], 0.0027, scale=RD, unit="R_d")
+    reading = E.erratum5(up["x"], up["y"], 0.0027, scale=RD, unit="R_d", paper=0.31)
     eps = max(0.02 * 0.31, 0.005)  # the quoted numbers' tolerance (2 % or half a last digit)
     v = "agrees" if abs(tol - 0.31) <= eps else "differs"
-    expl = E.explains(reading, 0.31, eps)
+    expl = E.explains(reading, 0.31, 0.005)  # the reading against the printed 0.31's rounding
     out.append(Claim(2, "tolerable", "Tolerable jitter at 0.27 % with drift +R_d/4: 0.31 R_d = "
                      "42 µrad", v, {"σ_tol/R_d (8 tracks)": tol, "σ_tol [µrad]": tol * RD},
                      f"read off the curve; {reading.text}",

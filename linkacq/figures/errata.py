@@ -40,7 +40,9 @@ class Reading:
 
 
 def explains(r: Reading, paper: float, tol: float) -> bool:
-    """Does the reading give the paper's number (within the quoted tolerance ``tol``)?"""
+    """Does the reading give the paper's number?  ``tol``: the rounding of the printed number
+    (half a unit of its last digit) — the reading's range [lo, hi] must meet
+    [paper − tol, paper + tol]; no further tolerance is stacked on a reading."""
     if not (math.isfinite(r.lo) and math.isfinite(r.hi)):
         return False
     return r.lo - tol <= paper <= r.hi + tol
@@ -54,15 +56,23 @@ def erratum3(value: float, unit: str) -> Reading:
                             f"{fmt(v)} {unit}".rstrip())
 
 
-def erratum5(x, y, level: float, scale: float = 1.0, unit: str = "") -> Reading:
+def erratum5(x, y, level: float, scale: float = 1.0, unit: str = "",
+             paper: float | None = None) -> Reading:
     """Erratum 5: the printed tolerable jitter is read off the log-scale plot (Fig. 2) where the
     curve ``y(x)`` crosses ``level``: the reading allows every x where the curve lies within
-    ±:data:`PLOT_DECADE` decades of the level (values divided by ``scale``)."""
+    ±:data:`PLOT_DECADE` decades of the level (values divided by ``scale``).  With ``paper``
+    the text also says where the curve is at the printed value (decades from the level)."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     lo = crossing(x, y, level * 10 ** -PLOT_DECADE) / scale
     hi = crossing(x, y, level * 10 ** PLOT_DECADE) / scale
-    return Reading(5, lo, hi, f"erratum 5 (read off the log plot, ±{PLOT_DECADE:g} decade "
-                              f"at {100 * level:g} %): {fmt(lo)} … {fmt(hi)} {unit}".rstrip())
+    text = (f"erratum 5 (read off the log plot, ±{PLOT_DECADE:g} decade at {100 * level:g} %): "
+            f"{fmt(lo)} … {fmt(hi)} {unit}").rstrip()
+    if paper is not None:
+        good = np.isfinite(y) & (y > 0)
+        p = float(np.exp(np.interp(paper * scale, x[good], np.log(y[good]))))
+        text += (f"; the curve at the printed {paper:g} is at P = {fmt(p)} "
+                 f"({math.log10(p / level):+.2f} decade)")
+    return Reading(5, lo, hi, text)
 
 
 def erratum7(value_pct: float, stated_pct: float = 29.0, tol_pct: float = 1.0) -> Reading:

@@ -2,7 +2,8 @@
 
 A number agrees within 2 % or half a unit of its last printed digit.  A difference with an
 erratum attached is "explained by erratum N" only where the erratum's reading, applied to
-linkacq's computation (:mod:`linkacq.figures.errata`), gives the printed number; numbers that
+linkacq's computation (:mod:`linkacq.figures.errata`), gives the printed number to its
+rounding (half a unit of the last digit); numbers that
 are the paper's own definitions or closed forms re-evaluated are of kind "consistency".
 """
 
@@ -61,7 +62,7 @@ class Quoted:
             return "agrees"
         if self.reading is None:
             return "differs: unexplained"
-        if E.explains(self.reading, self.paper, self.tolerance):
+        if E.explains(self.reading, self.paper, 0.5 * 10 ** (-self.digits)):
             return f"differs: explained by erratum {self.reading.erratum}"
         return f"differs (erratum {self.reading.erratum} does not account for it)"
 
@@ -114,8 +115,8 @@ def quoted_numbers(tables: dict[int, Table]) -> list[Quoted]:
         up = t2.get(S.DRIFT_OUT)
         tol = crossing(up["x"], up["y"], 0.0027)
         two = analytic.tolerable_sigma(RD, 0.8 * RD, 0.0027, n_tracks=2, drift_per_rev=RD / 4)
-        read_rd = E.erratum5(up["x"], up["y"], 0.0027, scale=RD, unit="R_d")
-        read_ur = E.erratum5(up["x"], up["y"], 0.0027, unit="µrad")
+        read_rd = E.erratum5(up["x"], up["y"], 0.0027, scale=RD, unit="R_d", paper=0.31)
+        read_ur = E.erratum5(up["x"], up["y"], 0.0027, unit="µrad", paper=42.0)
         add("tol-rd", "tolerable jitter, D_t = 0.8 R_d, drift +R_d/4, 0.27 % (Sec. 3.3)", 0.31,
             "R_d", tol / RD, "Fig. 2 data (8 tracks)", reading=read_rd,
             alt=f"2 tracks: {two / RD:.3f} R_d", digits=2)

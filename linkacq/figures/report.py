@@ -149,7 +149,8 @@ def write_report(out_dir, tables: dict[int, Table], claims: dict[int, list[Claim
               "Tolerance: 2 % or half a unit of the last printed digit, whichever is larger. "
               "An erratum's reading is applied to linkacq's computation (erratum 5: a value "
               f"read off the log-scale plot, ±{PLOT_DECADE:g} decade in P_fail); the difference "
-              "is explained only if the reading gives the printed number.", "",
+              "is explained only if the reading gives the printed number to its rounding (half a unit of "
+              "the last digit).", "",
               "| quantity | kind | paper | linkacq | verdict | source / erratum reading |",
               "|---|---|---|---|---|---|"]
     for x in quoted:
