@@ -99,8 +99,10 @@ def _runtime_row(claims: dict, meta: dict) -> str:
 
 def _readme(claims: dict, meta: dict) -> str:
     c = claims["counts"]["claims"]
-    return (f"A full-statistics run of every figure ({_run_line(meta)}) is in "
-            f"[`docs/full-run/`](docs/full-run/README.md): {_time_line(meta)}. Its verdicts: "
+    return (f"A full-statistics run of every figure is in "
+            f"[`docs/full-run/`](docs/full-run/README.md): {_run_line(meta)}; the Monte Carlo "
+            f"of its points took {_n(meta['mc_elapsed_total_s'])} s (summed over the points, "
+            f"{meta['cpu_count']} CPUs). Its verdicts: "
             f"reproduced {c['reproduced']['agrees']} agree / {c['reproduced']['differs']} differ; "
             f"statistical {c['statistical']['agrees']} agree / {c['statistical']['differs']} "
             f"differ / {c['statistical']['inconclusive']} inconclusive; "
