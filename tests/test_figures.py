@@ -552,3 +552,20 @@ def test_trials_are_counted_as_drawn_and_inside(tmp_path):
     again = F.MCRunner(cfg, F.PointStore(str(tmp_path / F.POINTS_FILE)))
     again.run(sc)  # resumed from the store
     assert again.resumed == 1 and again.drawn_trials == 300 and again.total_trials == r["trials"]
+
+
+def test_exact_lim_values_are_keyed_by_the_algorithm_version(monkeypatch, tmp_path):
+    from linkacq import correlated
+    from linkacq.figures import runner
+    from linkacq.scenario import preset
+
+    sc = preset("sec5.3").replace(model="lim", f_cut=0.05, integration_time=2.0)
+    calls = []
+    monkeypatch.setattr(correlated, "lim_p_fail", lambda *a, **k: calls.append(1) or 0.5)
+    mc = F.MCRunner(F.Config(), F.PointStore(str(tmp_path / F.POINTS_FILE)))
+    assert runner.exact_lim(sc, mc) == 0.5 and runner.exact_lim(sc, mc) == 0.5
+    assert len(calls) == 1  # stored, then reused
+    # another algorithm version: the stored value is not reused
+    monkeypatch.setattr(correlated, "EXACT_LIM_VERSION", 99, raising=False)
+    monkeypatch.setattr(correlated, "lim_p_fail", lambda *a, **k: calls.append(1) or 0.25)
+    assert runner.exact_lim(sc, mc) == 0.25 and len(calls) == 2

@@ -211,6 +211,11 @@ def exact_lim(sc: Scenario, mc: MCRunner) -> float:
     if n_w > _EXACT_FAST_WINDOWS:
         kw = dict(nodes=6, abseps=1e-5)
     store_key = f"exact-lim|{json.dumps(sc.to_spec(), sort_keys=True)}|{json.dumps(kw, sort_keys=True)}"
+    # the algorithm's version, where linkacq.correlated declares one (values of an earlier
+    # algorithm are recomputed, not reused); records made before it was declared have none
+    version = getattr(correlated, "EXACT_LIM_VERSION", None)
+    if version is not None:
+        store_key += f"|v{version}"
     stored = mc.store.get(store_key)
     if stored is not None:  # deterministic: reused as it is
         return float(stored["p"])
