@@ -23,7 +23,7 @@ from linkacq.scenario import Scenario
 #: Views whose x axis is a scenario parameter that Monte Carlo can sweep.
 MC_VIEWS = ("rms", "fcut", "gamma")
 #: All views, in tab order.
-VIEWS = ("rms", "fcut", "gamma", "geometry", "spectrum", "beam")
+VIEWS = ("rms", "fcut", "gamma", "geometry", "spectrum", "beam", "time")
 VIEW_TITLES = {
     "rms": "P_fail vs jitter RMS",
     "fcut": "P_fail vs cut-off frequency",
@@ -31,6 +31,7 @@ VIEW_TITLES = {
     "geometry": "Scan geometry",
     "spectrum": "Spectrum & autocorrelation",
     "beam": "Beam & windows",
+    "time": "Acquisition time",
 }
 
 #: Floor for probabilities on log axes (analytic values can underflow to 0).
@@ -424,8 +425,51 @@ def geometry_data(sc: Scenario, seed: int = 0, max_points: int = 60_000) -> View
     return vd
 
 
+# --------------------------------------------------------------------------------------------
+# view 7: acquisition time (linkacq.acqtime)
+# --------------------------------------------------------------------------------------------
+#: Series of the acquisition-time view.
+TIME_CURVE, TIME_OTHER, TIME_IDEAL = ("P(acquired by t)", "the other re-scan policy",
+                                      "no misses, area law")
+
+
+def time_data(sc: Scenario) -> ViewData:
+    """P(acquired by t) for the scenario's re-scan policy and the other one, and the
+    idealised exponential law 1 − exp(−t / (2π σ_uc²/γD_t')) without misses."""
+    from linkacq import acqtime
+
+    a = acqtime.acquisition_time(sc)
+    other = "continue" if sc.rescan_policy == "restart" else "restart"
+    b = acqtime.acquisition_time(sc.replace(rescan_policy=other))
+    vd = ViewData("time", "time since the scan started t [s]", "P(acquired by t)", logy=False)
+    t = a.cdf_t
+    vd.curves[TIME_CURVE] = (t, a.cdf)
+    vd.curves[TIME_OTHER] = (t, np.interp(t, b.cdf_t, b.cdf, right=float(b.cdf[-1])))
+    vd.curves[TIME_IDEAL] = (t, -np.expm1(-t / a.ideal_mean_s) if a.ideal_mean_s > 0
+                             else np.full_like(t, np.nan))
+    vd.vlines = {"mean": _finite_or_nan(a.mean_s), "median": _finite_or_nan(a.median_s),
+                 "95 %": _finite_or_nan(a.p95_s)}
+    vd.extra["summary"] = a.to_dict() | {"cdf": None}
+    vd.extra["other"] = b.to_dict() | {"cdf": None}
+    vd.note = (f"{sc.rescan_policy} after a miss: mean {_sci(a.mean_s, 's')}, median "
+               f"{_sci(a.median_s, 's')}, 95 % acquired by {_sci(a.p95_s, 's')}; one scan "
+               f"misses {a.p_miss_per_scan:.3g} (Eq. 4 per passage at σ = {a.sigma:.3g} µrad), "
+               f"never acquired in {a.max_scans} scans {1 - a.p_acquired:.3g}; {other}: mean "
+               f"{_sci(b.mean_s, 's')}. Without misses: mean 2πσ_uc²/(γD_t') = "
+               f"{a.ideal_mean_s:.4g} s.")
+    return vd
+
+
+def _finite_or_nan(v) -> float:
+    return float(v) if v is not None and np.isfinite(v) else float("nan")
+
+
+def _sci(v, unit: str) -> str:
+    return "never (fewer are acquired)" if v is None else f"{v:.4g} {unit}"
+
+
 BUILDERS = {"rms": rms_data, "fcut": fcut_data, "gamma": gamma_data, "spectrum": spectrum_data,
-            "beam": beam_data}
+            "beam": beam_data, "time": time_data}
 
 
 def view_data(view: str, sc: Scenario, seed: int = 0) -> ViewData:

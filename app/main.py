@@ -42,6 +42,7 @@ GROUPS = {
                         "powerlaw_exponent", "f_low", "f_high", "dof"],
     "Drift": ["drift_per_rev", "drift_radius"],
     "Requirement & model": ["target_p_fail", "analytic_tracks", "scan_radius"],
+    "Acquisition time": ["rescan_policy", "reset_time", "max_scans"],
 }
 #: Widgets shown only for some values of another parameter.
 VISIBLE_WHEN = {
@@ -50,6 +51,7 @@ VISIBLE_WHEN = {
     "powerlaw_exponent": ("psd_shape", {"powerlaw"}), "f_low": ("psd_shape", {"powerlaw"}),
     "f_high": ("psd_shape", {"powerlaw"}),
     "reference_integration_time": ("detection_mode", {"fixed_ecrit"}),
+    "reset_time": ("rescan_policy", {"restart"}),
 }
 CHOICE_LABELS = {
     "psd_shape": {"blwgn": "band-limited white (BLWGN)", "lorentz": "1/f² Lorentzian (roll-off f_r)",
@@ -60,6 +62,7 @@ CHOICE_LABELS = {
               "nlpm": "NLPM (non-linear physical)"},
     "detection_mode": {"fixed_rd": "fixed R_d", "fixed_ecrit": "fixed E_crit"},
     "dof": {1: "1 (radial only)", 2: "2 (radial + tangential)"},
+    "rescan_policy": {"restart": "restart from the centre", "continue": "reverse at R_max"},
 }
 #: Log sliders: (low, high) of the slider when the declaration has no softbounds.
 LOG_RANGES = {"target_p_fail": (1e-9, 0.5)}
@@ -142,8 +145,8 @@ class Control:
                                             css_classes=cls, **desc)
         elif isinstance(p, Count):
             lo, hi = p.bounds
-            self.widget = pn.widgets.IntInput(label=p.label, value=value, start=lo, end=hi, step=2,
-                                              css_classes=cls, **desc)
+            self.widget = pn.widgets.IntInput(label=p.label, value=value, start=lo, end=hi,
+                                              step=p.step, css_classes=cls, **desc)
         elif isinstance(p, Quantity) and p.allow_None:
             lo, hi = p.bounds
             self.widget = pn.widgets.FloatInput(label=_label(p) + " (empty = auto)", value=value,
@@ -354,7 +357,9 @@ class Dashboard(pn.viewable.Viewer):
                             streams=[self._redraw["spectrum"]])
         beam = hv.DynamicMap(lambda: plots.beam_overlay(shown["beam"]),
                              streams=[self._redraw["beam"]])
-        self._dmaps.update(geometry=[geo], spectrum=[psd, acf], beam=[beam])
+        acq = hv.DynamicMap(lambda: plots.time_overlay(shown["time"]),
+                            streams=[self._redraw["time"]])
+        self._dmaps.update(geometry=[geo], spectrum=[psd, acf], beam=[beam], time=[acq])
         panes["geometry"] = pn.pane.HoloViews(geo, sizing_mode="stretch_width", min_height=500,
                                               css_classes=["plot-geometry"])
         panes["spectrum"] = pn.Row(pn.pane.HoloViews(psd, sizing_mode="stretch_width"),
@@ -362,6 +367,8 @@ class Dashboard(pn.viewable.Viewer):
                                    css_classes=["plot-spectrum"], min_height=380)
         panes["beam"] = pn.pane.HoloViews(beam, sizing_mode="stretch_width", min_height=440,
                                           css_classes=["plot-beam"])
+        panes["time"] = pn.pane.HoloViews(acq, sizing_mode="stretch_width", min_height=440,
+                                          css_classes=["plot-time"])
         self._panes = {v: [panes[v]] for v in curves.VIEWS}
         self._panes["spectrum"] = list(panes["spectrum"].objects)
         self.tabs = pn.Tabs(*[(curves.VIEW_TITLES[v], panes[v]) for v in curves.VIEWS],

@@ -46,6 +46,16 @@ def _mark(backend, color):
     return dict(color=color, linewidth=1.2, linestyle=":")
 
 
+def _rescaling(layers, backend):
+    """The elements with HoloViews' ``framewise`` norm option on each (bokeh): a full redraw of
+    a live plot for another scenario then rescales the axes. On the overlay alone it has no
+    effect on a DynamicMap's redraw: the first drawing's ranges stayed (a geometry drawn for
+    σ_uc = 872 kept its ±5,500 µrad axes at σ_uc = 100)."""
+    if backend != "bokeh":
+        return list(layers)
+    return [ly.opts(framewise=True, backend=backend) for ly in layers]
+
+
 def _finite(v, fallback):
     return float(v) if v is not None and math.isfinite(v) else float(fallback)
 
@@ -219,7 +229,19 @@ def mc_sources(view: str, points: list[dict]) -> list[dict]:
 def geometry_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
     """View 4: spiral, jittered path, target, detection circle, windows of the nearest passage."""
     e = vd.extra
-    kd = [hv.Dimension("x", label="x [µrad]"), hv.Dimension("y", label="y [µrad]")]
+    # a square data range on a square frame keeps the circle round; the range travels with the
+    # dimensions, so a redraw for another scenario rescales (HoloViews' data_aspect keeps the
+    # first drawing's range on a DynamicMap redraw)
+    xy = np.concatenate([np.column_stack(c) for c in vd.curves.values()]
+                        + [np.column_stack(e["circle"])])
+    xy = xy[np.isfinite(xy).all(axis=1)]
+    if xy.size:
+        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        mid, half = 0.5 * (lo + hi), 0.52 * float(max(hi - lo)) or 1.0
+    else:
+        mid, half = np.zeros(2), 1.0
+    kd = [hv.Dimension("x", label="x [µrad]", range=(mid[0] - half, mid[0] + half)),
+          hv.Dimension("y", label="y [µrad]", range=(mid[1] - half, mid[1] + half))]
     nominal = hv.Path([np.column_stack(vd.curves["nominal spiral"])], kd, label="nominal spiral")
     beam = hv.Path([np.column_stack(vd.curves["jittered beam"])], kd, label="jittered beam")
     wins = [np.column_stack(w) for w in e.get("windows", [])] or [np.zeros((2, 2))]
@@ -233,7 +255,7 @@ def geometry_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
         windows = windows.opts(color="#EE6677", line_width=4)
         circle = circle.opts(color="#AA3377", line_width=2)
         target = target.opts(color="#AA3377", size=10, marker="x")
-        extra = dict(responsive=True, min_height=480, data_aspect=1, framewise=True,
+        extra = dict(responsive=True, min_height=480, aspect=1, framewise=True,
                      tools=["save"], legend_position="top_right")
     else:
         nominal = nominal.opts(color="#BBBBBB", linewidth=0.6)
@@ -242,7 +264,7 @@ def geometry_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
         circle = circle.opts(color="#AA3377", linewidth=1.5)
         target = target.opts(color="#AA3377", s=60, marker="x")
         extra = dict(aspect="equal")
-    return hv.Overlay([nominal, beam, windows, circle, target]).opts(**extra)
+    return hv.Overlay(_rescaling([nominal, beam, windows, circle, target], backend)).opts(**extra)
 
 
 def psd_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
@@ -263,7 +285,7 @@ def psd_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
     extra = dict(logx=True, logy=True, show_grid=True, title="Jitter spectrum (per axis)")
     if backend == "bokeh":
         extra.update(responsive=True, min_height=360, framewise=True, tools=["hover", "save"])
-    return hv.Overlay(layers).opts(**extra)
+    return hv.Overlay(_rescaling(layers, backend)).opts(**extra)
 
 
 def acf_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
@@ -282,7 +304,7 @@ def acf_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
     extra = dict(logx=True, ylim=(-0.3, 1.15), show_grid=True, title="Autocorrelation")
     if backend == "bokeh":
         extra.update(responsive=True, min_height=360, framewise=True, tools=["hover", "save"])
-    return hv.Overlay(layers).opts(**extra)
+    return hv.Overlay(_rescaling(layers, backend)).opts(**extra)
 
 
 def beam_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
@@ -311,4 +333,35 @@ def beam_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
         up = up.opts(color="#EE6677", linewidth=2)
         dn = dn.opts(color="#EE6677", linewidth=2)
         extra = dict(title="Beam intensity along the track, windows and R_d(n)")
-    return hv.Overlay([image, edge_path, up, dn]).opts(**extra)
+    return hv.Overlay(_rescaling([image, edge_path, up, dn], backend)).opts(**extra)
+
+
+def time_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
+    """View 7: P(acquired by t) for the scenario's re-scan policy, the other policy and the
+    no-miss area law, with the mean, median and 95 % times marked."""
+    # ranges travel with the dimensions: a redraw with another scenario's times rescales
+    t_all = np.concatenate([np.asarray(t, float) for t, _ in vd.curves.values()] or [[0.0]])
+    t_hi = float(np.nanmax(t_all)) if np.isfinite(t_all).any() else 1.0
+    kd = hv.Dimension("t", label=vd.x_label, range=(0.0, t_hi if t_hi > 0 else 1.0))
+    vdim = hv.Dimension("P", label=vd.y_label, range=(0.0, 1.02))
+    styles = {0: ("#4477AA", False), 1: ("#EE6677", True), 2: ("#777777", True)}
+    layers = []
+    for i, (name, (t, p)) in enumerate(vd.curves.items()):
+        color, dashed = styles.get(i, ("#777777", True))
+        layers.append(hv.Curve((t, p), kd, vdim, label=name, datatype=COLUMNS)
+                      .opts(backend=backend, **_line(backend, color, dashed)))
+    t0 = float(vd.curves[next(iter(vd.curves))][0][0]) if vd.curves else 0.0
+    xs, names = [], []
+    for name, v in vd.vlines.items():
+        v = _finite(v, t0)
+        layers.append(hv.VLine(v, kdims=[kd, vdim]).opts(backend=backend,
+                                                          **_mark(backend, "#555555")))
+        xs.append(v)
+        names.append(name)
+    layers.append(hv.Labels((xs, [0.05 + 0.07 * i for i in range(len(xs))], names), [kd, vdim],
+                            "text"))
+    extra = dict(show_grid=True, legend_position="bottom_right",
+                 title="Acquisition time: P(acquired by t)")
+    if backend == "bokeh":
+        extra.update(responsive=True, min_height=420, framewise=True, tools=["hover", "save"])
+    return hv.Overlay(_rescaling(layers, backend)).opts(**extra)

@@ -500,6 +500,11 @@ def view_estimate(view: str, sc: Scenario) -> Estimate:
                 cells = _ASYM_SIGMA * _ASYM_X * float(k)
                 est = est + Estimate("window asymptote", 8.0 * _F8 * cells + 4.0 * _F8 * n_w,
                                      u * cells * 3.0, {"windows per passage": n_w})
+    elif view == "time":
+        from .acqtime import time_estimate
+
+        one = time_estimate(sc)
+        est = est + Estimate("acquisition time", one.bytes, 2.0 * one.work, one.sizes)
     est.what = f"dashboard view {view!r}"
     return est
 

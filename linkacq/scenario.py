@@ -133,6 +133,8 @@ class Count(param.Integer):
         self.unit = ""
         self.symbol = symbol
         self.cli = cli
+        if self.step is None:
+            self.step = 1  # the UI's increment (analytic_tracks: 2, the count is even)
 
     def _validate_value(self, val, allow_None):
         if val is None and allow_None:
@@ -317,7 +319,8 @@ class Scenario(param.Parameterized):
                                               "(fixed_ecrit mode). Empty: T_int.")
 
     # --- analytic model and requirements ------------------------------------------------
-    analytic_tracks = Count(0, bounds=(0, 400), cli="--tracks", label="Tracks in the product",
+    analytic_tracks = Count(0, bounds=(0, 400), step=2, cli="--tracks",
+                            label="Tracks in the product",
                             doc="Number 2N of tracks in the product of Eq. 5 (even); 0 = automatic "
                                 "(converged).")
     target_p_fail = Quantity(0.0027, bounds=(1e-15, 0.5), unit="", symbol="P_req",

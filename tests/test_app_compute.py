@@ -241,3 +241,36 @@ def test_patched_plot_equals_a_fresh_drawing(sched, view, change):
     finally:
         a.mc.close()
         b.mc.close()
+
+
+@pytest.mark.parametrize("view,change", [
+    ("geometry", {"sigma_uc": 100.0}),
+    ("spectrum", {"f_cut": 5.0}),
+    ("beam", {"beam_waist": 40.0}),
+    ("time", {"sigma_uc": 100.0}),
+])
+def test_a_redrawn_view_has_the_ranges_of_a_fresh_drawing(sched, view, change):
+    """The views that are redrawn (not patched) rescale to the new scenario: before, the
+    geometry kept the first drawing's ±5,500 µrad axes at σ_uc = 100 µrad (HoloViews'
+    framewise on the overlay only, and data_aspect, keep a DynamicMap's first ranges)."""
+    from app.main import Dashboard
+
+    a = Dashboard(query={"preset": "M1", "view": view}, sched=sched)
+    fresh = Dashboard(query={"preset": "M1", "view": view, **{k: str(v) for k, v in
+                                                              change.items()}}, sched=sched)
+    a.mc.close()
+    fresh.mc.close()
+    try:
+        live = [_render(a, view)] + [p for p in a._live_plots(view)][1:]
+        before = [(p.state.x_range.start, p.state.x_range.end) for p in a._live_plots(view)]
+        a._apply(change)
+        got = [(p.state.x_range.start, p.state.x_range.end, p.state.y_range.start,
+                p.state.y_range.end) for p in a._live_plots(view)]
+        _render(fresh, view)
+        want = [(p.state.x_range.start, p.state.x_range.end, p.state.y_range.start,
+                 p.state.y_range.end) for p in fresh._live_plots(view)]
+        assert live and got and _same(got, want), (before, got, want)
+        assert not _same([g[:2] for g in got], before)
+    finally:
+        a.mc.close()
+        fresh.mc.close()

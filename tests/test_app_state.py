@@ -7,6 +7,7 @@ import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 
+import numpy as np
 import pytest
 
 from app import curves, scheduler, state
@@ -99,6 +100,22 @@ def test_every_view_exports(view):
     text = state.export_csv(vd)
     assert text.startswith(",".join(state.CSV_COLUMNS))
     assert len(text.splitlines()) > 2
+
+
+def test_time_view_draws_the_library_distribution_for_both_policies():
+    """The acquisition-time view derives nothing: its curves are linkacq.acqtime's CDFs of the
+    scenario's policy and of the other one, and its marks the library's mean / median / p95."""
+    from linkacq import acqtime
+
+    sc = preset("M2", rescan_policy="continue", max_scans=4)
+    vd = curves.view_data("time", sc)
+    a = acqtime.acquisition_time(sc)
+    b = acqtime.acquisition_time(sc.replace(rescan_policy="restart"))
+    t, p = vd.curves[curves.TIME_CURVE]
+    assert np.array_equal(t, a.cdf_t) and np.array_equal(p, a.cdf)
+    assert np.allclose(vd.curves[curves.TIME_OTHER][1], np.interp(t, b.cdf_t, b.cdf))
+    assert vd.vlines == {"mean": a.mean_s, "median": a.median_s, "95 %": a.p95_s}
+    assert f"{a.mean_s:.4g} s" in vd.note and "continue after a miss" in vd.note
 
 
 @pytest.mark.parametrize("view", curves.VIEWS)

@@ -287,3 +287,19 @@ def test_twenty_sessions_leave_nothing_behind(server, context):
     assert end.get("children") == base.get("children")
     assert end["rss_mb"] <= base["rss_mb"] + RSS_ALLOWANCE_MB, (base, end)
     probe.close()
+
+
+def test_acquisition_time_view_from_a_share_link(server, page):
+    """?view=time opens the acquisition-time tab: the CDF is drawn (monotone, in [0, 1]), the
+    note gives the mean with its unit, and the re-scan fields are in the sidebar."""
+    page.goto(server + "/main?view=time&preset=M2&max_scans=4")
+    js = """() => [...Bokeh.documents[0].all_models]
+      .filter(m => m.type === 'ColumnDataSource' && m.data && 'P' in m.data && m.data.P.length > 100)
+      .map(m => Array.from(m.data.P))"""
+    curves_p = wait_until(lambda: (lambda c: c if len(c) >= 3 and all(
+        all(x == x for x in cv) for cv in c[:2]) else None)(page.evaluate(js)), timeout=30)
+    first = curves_p[0]
+    assert all(0.0 <= x <= 1.0 for x in first) and all(a <= b for a, b in zip(first, first[1:]))
+    expect(page.locator(".view-note")).to_contain_text("mean", timeout=10_000)
+    expect(page.locator(".view-note")).to_contain_text(" s,")
+    expect(page.locator(".ctl-max_scans input")).to_have_value("4")
