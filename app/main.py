@@ -64,6 +64,60 @@ CHOICE_LABELS = {
     "dof": {1: "1 (radial only)", 2: "2 (radial + tangential)"},
     "rescan_policy": {"restart": "restart from the centre", "continue": "reverse at R_max"},
 }
+#: The key-number card: groups of (key of linkacq.analytic.scales, what it is in words).
+#: Every key of scales() is in one group (tests/test_app_state.py checks it), so no internal
+#: key is shown as such; units come from SCALES_UNITS.
+CARD_GROUPS = {
+    "Time scales": [
+        ("T_rev", "revolution time at σ_uc, T_rev (Eq. 8)"),
+        ("T_pass", "passage time over the detection circle, T_pass = 2R_d/γ"),
+        ("f_crit", "critical jitter frequency f_crit (Eq. 12)"),
+        ("f_ny", "Nyquist frequency of the windows, 1/(2T_int)"),
+        ("gamma_min", "scan speed for uncorrelated tracks, γ_min"),
+        ("rho_T_rev", "jitter correlation between tracks, ρ(T_rev)"),
+    ],
+    "Detection and geometry": [
+        ("detection_radius", "detection radius of the first window, R_d(1)"),
+        ("rd2", "detection radius of the second window, R_d(2) (Eq. 2)"),
+        ("n_windows", "integration windows per passage"),
+        ("window_radii", "detection radii of the first windows, R_d(1…4)"),
+        ("effective_pitch", "effective track pitch D_t' = D_t + drift (Eq. 7)"),
+        ("overlap", "overlap of neighbouring tracks, 2R_d − D_t"),
+        ("overlap_effective", "overlap with drift, 2R_d − D_t'"),
+        ("radial_velocity", "radial drift velocity v_r"),
+        ("n_tracks", "tracks in the product of Eq. 5, 2N (0: all, Poisson-summed)"),
+    ],
+    "Jitter": [
+        ("jitter_rms_axis", "jitter RMS per axis, whole spectrum"),
+        ("jitter_rms_total", "jitter RMS over the degrees of freedom"),
+        ("sigma_f_crit", "jitter RMS up to f_crit, σ (Eq. 15)"),
+        ("p_fail_window_asymptote", "P_fail with uncorrelated windows (Sec. 4.2)"),
+        ("p_fail_track_correlated", "P_fail with correlated tracks, P_uc[1 − ρ] (heuristic)"),
+    ],
+    "Tolerances at the required P_fail": [
+        ("tolerable_sigma", "largest jitter RMS σ"),
+        ("tolerable_drift_per_rev", "largest drift per revolution at σ"),
+        ("tolerable_radial_velocity", "largest radial drift velocity at σ"),
+        ("tolerable_pitch", "largest track pitch at σ"),
+    ],
+    "Acquisition time": [
+        ("mean_acquisition_time", "mean time to reach the target without misses, "
+                                  "2πσ_uc²/(γD_t') (the Acquisition time view adds misses "
+                                  "and re-scans)"),
+    ],
+}
+COPY_LABEL = "Copy link to this view"
+COPY_JS = f"""
+const label = {COPY_LABEL!r};
+const done = (text) => {{ btn.label = text; setTimeout(() => {{ btn.label = label }}, 2500) }};
+if (navigator.clipboard && window.isSecureContext) {{
+  navigator.clipboard.writeText(window.location.href).then(() => done('Link copied'),
+                                                          () => done('Copy failed: use the address bar'))
+}} else {{
+  done('Copy needs https or localhost: use the address bar')
+}}"""
+#: scales() keys shown inside another row (gamma_min_method with γ_min) or in the answer.
+CARD_INLINE = {"gamma_min_method", "p_fail", "target_p_fail", "verdict"}
 #: Log sliders: (low, high) of the slider when the declaration has no softbounds.
 LOG_RANGES = {"target_p_fail": (1e-9, 0.5)}
 TRIALS_DEFAULT = 4000
@@ -292,6 +346,11 @@ class Dashboard(pn.viewable.Viewer):
                                                      filename="linkacq-scenario.json",
                                                      label="Scenario JSON (linkacq mc --scenario)",
                                                      css_classes=["dl-json"])
+        # the share link: the page's URL holds the whole view (app/state.py); copied in the
+        # browser, so the link is exactly what the reviewer's address bar shows
+        self.copy_link = pn.widgets.Button(label=COPY_LABEL, css_classes=["copy-link"],
+                                           color="primary")
+        self.copy_link.js_on_click(args={"btn": self.copy_link}, code=COPY_JS)
         self._build_views()
         sched = sched or scheduler.get_scheduler()
         self.mc_unavailable = scheduler.mc_available(sched.run_path)
@@ -420,7 +479,7 @@ class Dashboard(pn.viewable.Viewer):
             pn.pane.Markdown("## linkacq — acquisition failure probability of a scanned optical "
                              "link", margin=(0, 10)),
             self.notice, self.input_error, self.tabs, self.view_note,
-            pn.Row(self.csv_download, self.json_download,
+            pn.Row(self.copy_link, self.csv_download, self.json_download,
                    pn.pane.Markdown("PNG: the save tool of each plot.", margin=(12, 10))),
             pn.pane.Markdown("### Key numbers", margin=(0, 10)), self.card,
             sizing_mode="stretch_width")
@@ -695,37 +754,64 @@ class Dashboard(pn.viewable.Viewer):
 
     # --- card, downloads ---------------------------------------------------------------------
     def _update_card(self):
-        # the numbers of the latest result (computed off the loop with its view); a status row
-        # while a newer change is being computed or when the computation failed
+        # the numbers of the latest result (computed off the loop with its view), in words and
+        # grouped; a status row while a newer change is being computed or when it failed
         sc = self._result_sc or self.scenario
         s = self._scales
-        rows = []
+        groups: dict[str, list] = {"Answer": []}
+        answer = groups["Answer"]
         if self._computing:
-            rows.append(("status", "computing…"))
+            answer.append(("status", "status", "computing…"))
         elif self._error:
-            rows.append(("not computed", self._error))
-        rows += [("P_fail (analytic, Eq. 6 at σ up to f_crit)", _sci(s.get("p_fail"))),
-                ("required P_fail", _sci(sc.target_p_fail)),
-                ("verdict (analytic)", s.get("verdict", ""))]
-        op = getattr(self, "_mc_op", None)
-        if op:  # as linkacq.montecarlo.MCResult: failures / trials inside the scan
-            rows.append(("P_fail Monte Carlo so far",
-                         f"{_sci(op['p_fail'])} [95 %: {_sci(op['ci_low'])} – {_sci(op['ci_high'])}]"
-                         f", {op['failures']}/{op['inside']} trials inside the scan"
-                         + (f"; {op['outside']} of {op['trials']} targets outside the scan "
-                            f"({100 * op['p_outside']:.3g} %)" if op["outside"] else "")))
-        else:
-            rows.append(("P_fail Monte Carlo so far", self.mc_unavailable or "running…"))
-        skip = {"p_fail", "target_p_fail", "verdict"}
-        for k, v in s.items():
-            if k in skip or isinstance(v, dict):
+            answer.append(("error", "not computed", self._error))
+        answer += self._answer_rows(sc, s)
+        for title, items in CARD_GROUPS.items():
+            rows = groups.setdefault(title, [])
+            for key, words in items:
+                if key not in s:
+                    continue
+                v = s[key]
+                text = undefined_note(key, v) or _sci(v, SCALES_UNITS.get(key, ""))
+                if key == "gamma_min" and s.get("gamma_min_method"):
+                    text += f" ({s['gamma_min_method']})"
+                rows.append((key, words, text))
+        html = []
+        for title, rows in groups.items():
+            if not rows:
                 continue
-            rows.append((k, undefined_note(k, v) or _sci(v, SCALES_UNITS.get(k, ""))))
-        html = "".join(f"<tr><td>{safe.text(k)}</td><td class='v' data-key='{safe.text(k)}'>"
-                       f"{safe.text(v)}</td></tr>" for k, v in rows)
+            html.append(f"<tr><th colspan='2'>{safe.text(title)}</th></tr>")
+            html += [f"<tr><td>{safe.text(words)}</td><td class='v' data-key='{safe.text(key)}'>"
+                     f"{safe.text(text)}</td></tr>" for key, words, text in rows]
         self.card.object = (
-            "<table style='border-collapse:collapse;font-size:0.92em'>" + html + "</table>"
-            "<style>td{padding:2px 12px;border-bottom:1px solid #eee}</style>")
+            "<table style='border-collapse:collapse;font-size:0.92em'>" + "".join(html)
+            + "</table><style>td{padding:2px 12px;border-bottom:1px solid #eee}"
+            "th{text-align:left;padding:8px 12px 2px;color:#335}</style>")
+
+    def _answer_rows(self, sc, s) -> list[tuple[str, str, str]]:
+        """P_fail for the selected detection model and dof: the Monte Carlo of this model with
+        its interval as soon as it has trials, else the analytic estimate labelled as such; the
+        verdict says which estimate it used."""
+        model = f"{CHOICE_LABELS['model'].get(sc.model, sc.model)}, {sc.dof} dof"
+        rows = [("target_p_fail", "required P_fail", _sci(sc.target_p_fail))]
+        analytic_text = _sci(s.get("p_fail"))
+        op = getattr(self, "_mc_op", None)
+        if op and op.get("inside"):  # as linkacq.montecarlo.MCResult: failures / inside
+            mc_text = (f"{_sci(op['p_fail'])} [95 %: {_sci(op['ci_low'])} – {_sci(op['ci_high'])}]"
+                       f", {op['failures']} failures in {op['inside']} trials inside the scan"
+                       + (f"; {op['outside']} of {op['trials']} targets outside the scan "
+                          f"({100 * op['p_outside']:.3g} %)" if op["outside"] else ""))
+            rows.insert(0, ("p_fail_mc", f"P_fail, {model}: Monte Carlo so far", mc_text))
+            rows.append(("p_fail", "P_fail, analytic estimate (Eq. 6 at σ up to f_crit, "
+                                   "radial jitter, window-independent)", analytic_text))
+            rows.append(("verdict_mc", "verdict (from the Monte Carlo)", _mc_verdict(op, sc)))
+            rows.append(("verdict", "analytic verdict, and what would meet the requirement",
+                         s.get("verdict", "")))
+        else:
+            rows.insert(0, ("p_fail", f"P_fail, {model}: analytic estimate (Eq. 6 at σ up to "
+                                      "f_crit; the Monte Carlo of this model is "
+                                      f"{self.mc_unavailable or 'running'})", analytic_text))
+            rows.append(("verdict", "verdict (from the analytic estimate)", s.get("verdict", "")))
+        return rows
 
     def _csv(self):
         vd = self._data.get(self.view)
@@ -752,6 +838,19 @@ class Dashboard(pn.viewable.Viewer):
         self._mc_results = []
         self._release_js_callbacks(getattr(self, "_layout", None))
         self._release_document(getattr(session_context, "_document", None))
+
+
+def _mc_verdict(op: dict, sc) -> str:
+    """Whether the Monte Carlo's 95 % interval lies below, above or across the requirement."""
+    req = sc.target_p_fail
+    if op["ci_high"] <= req:
+        return (f"meets the requirement: P_fail ≤ {_sci(op['ci_high'])} (95 % upper bound) ≤ "
+                f"{_sci(req)}")
+    if op["ci_low"] > req:
+        return (f"misses the requirement: P_fail ≥ {_sci(op['ci_low'])} (95 % lower bound) > "
+                f"{_sci(req)}")
+    return (f"not decided yet: the 95 % interval {_sci(op['ci_low'])} – {_sci(op['ci_high'])} "
+            f"contains the requirement {_sci(req)}; more trials decide")
 
 
 def _patch_sweep(plot, vd: curves.ViewData) -> bool:

@@ -133,7 +133,7 @@ def test_dashboard_card_shows_failures_over_trials_inside_the_scan(real_sched):
     assert op["outside"] > 0 and op["inside"] == op["trials"] - op["outside"]
     assert op["p_fail"] == op["failures"] / op["inside"]
     card = d.card.object
-    assert f"{op['failures']}/{op['inside']} trials inside the scan" in card
+    assert f"{op['failures']} failures in {op['inside']} trials inside the scan" in card
     assert f"{op['outside']} of {op['trials']} targets outside the scan" in card
     assert f"({100 * op['outside'] / op['trials']:.3g} %)" in card
 

@@ -387,3 +387,51 @@ def test_window_asymptote_says_it_is_approximate_and_where_it_stops():
     assert "approx" in name and "3 R_d" in name
     assert "APPROXIMATE" in vd.note and "3 R_d" in vd.note
     assert "APPROXIMATE" not in curves.fcut_data(preset("M1")).note  # 4 windows: adaptive
+
+
+# --- the key-number card: in words, grouped, model-aware -------------------------------------
+def _visible(html: str) -> str:
+    import re
+
+    return re.sub(r"<style>.*?</style>|<[^>]+>", " ", html)
+
+
+def test_card_groups_every_scale_in_words_without_internal_keys(dash):
+    """Every key of analytic.scales() has a row in words (or is shown inside another row); no
+    internal key such as rho_T_rev, rd2, gamma_min_method or jitter_rms_axis is visible."""
+    from app.main import CARD_GROUPS, CARD_INLINE
+
+    dash._update_card()
+    grouped = {k for rows in CARD_GROUPS.values() for k, _ in rows} | CARD_INLINE
+    assert set(dash._scales) <= grouped, set(dash._scales) - grouped
+    text = _visible(dash.card.object)
+    symbols = {"T_rev", "T_pass", "f_crit", "f_ny"}  # the paper's own symbols, shown as such
+    for key in set(dash._scales) - symbols:
+        if "_" in key or any(c.isdigit() for c in key):  # identifiers, not English words
+            assert key not in text, key
+    for title in ("Answer", "Time scales", "Tolerances at the required P_fail",
+                  "Acquisition time"):
+        assert title in text
+    assert "T_rev" in text and "µrad" in text  # symbols and units stay
+
+
+def test_card_answer_follows_the_model_and_the_best_estimate(dash):
+    """Without Monte Carlo the answer is the analytic estimate, labelled with the selected model
+    and dof; with it, the Monte Carlo of that model with its interval, and the verdict comes
+    from the interval against the requirement."""
+    assert dash._apply({"model": "lim", "dof": 2})
+    dash._mc_op = None
+    dash._update_card()
+    text = _visible(dash.card.object)
+    assert "P_fail, LIM (linear integration), 2 dof: analytic estimate" in text
+    assert "verdict (from the analytic estimate)" in text
+    req = dash.scenario.target_p_fail
+    for (lo, hi), word in [((0.0, req / 2), "meets"), ((2 * req, 3 * req), "misses"),
+                           ((req / 2, 2 * req), "not decided yet")]:
+        dash._mc_op = {"p_fail": (lo + hi) / 2, "ci_low": lo, "ci_high": hi, "failures": 3,
+                       "inside": 1000, "outside": 0, "trials": 1000, "p_outside": 0.0}
+        dash._update_card()
+        text = _visible(dash.card.object)
+        assert "P_fail, LIM (linear integration), 2 dof: Monte Carlo so far" in text
+        assert "verdict (from the Monte Carlo)" in text and word in text, (word, text)
+        assert "3 failures in 1000 trials inside the scan" in text

@@ -303,3 +303,20 @@ def test_acquisition_time_view_from_a_share_link(server, page):
     expect(page.locator(".view-note")).to_contain_text("mean", timeout=10_000)
     expect(page.locator(".view-note")).to_contain_text(" s,")
     expect(page.locator(".ctl-max_scans input")).to_have_value("4")
+
+
+def test_copy_link_copies_the_share_link_of_the_current_view(server, page, context):
+    """'Copy link to this view' puts the page's URL, with the changed field in its query, on
+    the clipboard; opened elsewhere, that link shows the same field value."""
+    context.grant_permissions(["clipboard-read", "clipboard-write"], origin=server)
+    _open(page, server + "/main?scan_speed=100")
+    page.evaluate(SET_PITCH, 170)
+    expect(page).to_have_url(re.compile(r"track_pitch=170"))
+    page.locator(".copy-link button").click()
+    expect(page.locator(".copy-link button")).to_contain_text("Link copied")
+    link = page.evaluate("() => navigator.clipboard.readText()")
+    assert link == page.url and "track_pitch=170" in link and "scan_speed=100" in link
+    other = context.new_page()
+    _open(other, link)
+    expect(other.locator(".key-numbers")).to_contain_text("170")
+    other.close()
