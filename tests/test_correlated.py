@@ -1,8 +1,13 @@
 """Exact LIM with correlated windows: limits, brute force, and the Monte Carlo it explains."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
-from scipy.stats import multivariate_normal
+from scipy.integrate import quad
+from scipy.stats import multivariate_normal, norm
 
 from linkacq import analytic, correlated, montecarlo, spectra
 from linkacq.scenario import preset
@@ -28,13 +33,12 @@ def test_window_radii_follow_the_lim_convention():
     assert np.allclose(radii, [r2, r1, r1, r2])  # windows j = −2, −1, 0, 1
 
 
-def test_track_miss_sum_matches_brute_force_sampling():
+def test_track_miss_integral_matches_brute_force_sampling():
     s = spectra.BLWGN(lsd=124, f_cut=0.1, sided="two")
     cov = correlated.lim_window_covariance(s, 1.0, 2)
     radii = correlated.lim_window_radii(R, R, GAMMA, 1.0, 2)
     offsets = np.array([30.0, 90.0, 150.0])
-    dist = multivariate_normal(mean=np.zeros(4), cov=cov, abseps=1e-9, releps=1e-7)
-    exact = correlated._track_miss(offsets, radii, dist)
+    exact = correlated._track_miss_qmc(offsets, radii, cov, 1e-6)[0]
     n = 400_000
     m = np.random.default_rng(11).multivariate_normal(np.zeros(4), cov, size=n)
     for off, p in zip(offsets, exact):
@@ -57,3 +61,92 @@ def test_lim_monte_carlo_matches_exact_correlated_windows_not_eq6():
     se = np.sqrt(exact * (1 - exact) / n)
     assert abs(res.p_fail - exact) <= 4 * se, (res.p_fail, exact, se)
     assert res.p_fail < eq6 - 4 * np.sqrt(eq6 * (1 - eq6) / n)
+
+
+# --- determinism and accuracy of the exact LIM (issue 13, part 4) ---------------------------
+
+def _outside(c, r, mean, sd):
+    """P(N(mean, sd²) ∉ (c − r, c + r))."""
+    return norm.cdf((c - r - mean) / sd) + norm.sf((c + r - mean) / sd)
+
+
+def _equicorrelated_miss(c, radii, sigma, rho):
+    """P(all m_j outside their interval) for equicorrelated m_j = σ(√ρ t + √(1−ρ) e_j): one
+    1-D integral over the common factor t (an independent closed form, scipy.integrate.quad)."""
+    sd = sigma * np.sqrt(1.0 - rho)
+
+    def f(t):
+        return norm.pdf(t) * np.prod([_outside(c, r, sigma * np.sqrt(rho) * t, sd) for r in radii])
+
+    return quad(f, -12.0, 12.0, epsabs=1e-13, epsrel=1e-12, limit=400)[0]
+
+
+def test_miss_integral_is_exact_for_independent_windows():
+    """Uncorrelated windows: P_k is the product of the 1-D miss probabilities, and the QMC
+    integrand is then constant, so the rule must give it with a zero error estimate (rtol 1e-9:
+    the 1e-12 relative ridge added to the covariance before its Cholesky factorisation)."""
+    radii = np.array([120.0, 135.0, 135.0, 120.0])
+    sigma = 60.0
+    offsets = np.array([0.0, 70.0, 140.0, 300.0])
+    p, err = correlated._track_miss_qmc(offsets, radii, sigma**2 * np.eye(4), 1e-9)
+    want = [np.prod(_outside(c, radii, 0.0, sigma)) for c in offsets]
+    assert np.allclose(p, want, rtol=1e-9, atol=0.0)
+    assert np.all(err < 1e-14)
+
+
+@pytest.mark.parametrize("rho", [0.5, 0.9])
+def test_miss_integral_matches_equicorrelated_closed_form(rho):
+    """Correlated windows (4 of them): within the stated error estimate (4.07 standard errors over
+    the scramblings, a 99.9 % bound), plus 1e-9 for the quadrature of the reference."""
+    radii = np.array([110.0, 135.0, 135.0, 110.0])
+    sigma = 60.0
+    cov = sigma**2 * (rho * np.ones((4, 4)) + (1 - rho) * np.eye(4))
+    offsets = np.array([0.0, 60.0, 135.0, 220.0])
+    ref = [_equicorrelated_miss(c, radii, sigma, rho) for c in offsets]
+    for abseps in (1e-3, 1e-6):
+        p, err = correlated._track_miss_qmc(offsets, radii, cov, abseps)
+        for c, pi, ei, ri in zip(offsets, p, err, ref):
+            assert abs(pi - ri) <= ei + 1e-9, (abseps, c, pi, ei, ri)
+    # a reachable target is met; 1e-6 is not always reached at 2^16 points per scrambling
+    assert np.all(correlated._track_miss_qmc(offsets, radii, cov, 1e-3)[1] <= 1e-3)
+
+
+def test_two_window_miss_matches_conditional_quadrature():
+    """Two windows (scipy's exact bivariate rectangles): against P(m_1 ∉ I_1) · P(m_2 ∉ I_2 | m_1)
+    integrated over m_1 with quad."""
+    s = spectra.BLWGN(lsd=124, f_cut=0.1, sided="two")
+    cov = correlated.lim_window_covariance(s, 2.0, 1)
+    radii = correlated.lim_window_radii(R, R, GAMMA, 2.0, 1)
+    offsets = np.array([20.0, 100.0, 160.0])
+    dist = multivariate_normal(mean=np.zeros(2), cov=cov, allow_singular=True)
+    got = correlated._track_miss(offsets, radii, dist)
+    s1 = np.sqrt(cov[0, 0])
+    beta = cov[0, 1] / cov[0, 0]
+    sd2 = np.sqrt(cov[1, 1] - beta * cov[0, 1])
+    for c, g in zip(offsets, got):
+        def f(m1):
+            return norm.pdf(m1, scale=s1) * _outside(c, radii[1], beta * m1, sd2)
+        ref = (quad(f, -12 * s1, c - radii[0], epsabs=1e-14, epsrel=1e-12)[0]
+               + quad(f, c + radii[0], 12 * s1, epsabs=1e-14, epsrel=1e-12)[0])
+        assert g == pytest.approx(ref, abs=1e-10), (c, g, ref)
+
+
+def _four_window_p_fail():
+    sc = preset("M1", integration_time=1.0, model="lim", psd_shape="blwgn", lsd=124.0, f_cut=0.1)
+    assert analytic.n_windows_in_passage(R, GAMMA, 1.0) == 4
+    return correlated.lim_p_fail(sc.spectrum(), R, D, R, GAMMA, 1.0, n_tracks=2, nodes=3,
+                                 abseps=1e-5, return_error=True)
+
+
+def test_exact_lim_is_the_same_on_every_call_and_in_another_process():
+    """scipy's multivariate normal CDF is a randomised QMC; the exact LIM must not be a draw
+    (the figures' point store reuses it): bit-identical results, here and in a fresh process."""
+    first = _four_window_p_fail()
+    assert _four_window_p_fail() == first
+    code = ("import sys; sys.path.insert(0, 'tests'); import test_correlated as t; "
+            "print(repr(t._four_window_p_fail()))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+                         cwd=Path(__file__).resolve().parents[1], check=True)
+    assert out.stdout.strip() == repr(first)
+    p, err = first
+    assert 0 < err < 1e-3 * p  # the stated error estimate is small against MC errors (~1 %)
