@@ -42,6 +42,11 @@ from .noise import window_mean_covariance
 
 __all__ = ["lim_window_covariance", "lim_window_radii", "lim_p_fail"]
 
+#: Version of the numbers :func:`lim_p_fail` gives (part of the figures' point-store key, so
+#: values stored by an earlier algorithm are recomputed, not reused).  2: fixed-seed QMC miss
+#: integral for more than two windows (1: scipy's unseeded rectangle sums).
+EXACT_LIM_VERSION = 2
+
 #: Largest number of windows per passage handled.
 MAX_WINDOWS = 8
 
