@@ -10,7 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from app import curves, scheduler, state
+from app import curves, fakemc, scheduler, state
 from linkacq.scenario import PRESETS, Scenario, preset
 
 
@@ -159,8 +159,10 @@ def test_scheduler_cancel_stops_running_batches_fast_and_restarts(sched):
     s.start(_points(Scenario()), trials=40_000, seed=1, max_batches=5, first_batch=40_000)
     wait_until(lambda: sched.stats()["in_flight"] == 2)
     s.cancel()
-    dt = wait_until(lambda: sched.stats()["in_flight"] == 0, timeout=2.0)
-    assert dt < 0.5
+    wait_until(lambda: sched.stats()["in_flight"] == 0)  # a liveness bound (10 s), not a timing
+    # the running batches stopped at their next block: a batch that ran to its end would have
+    # been recorded (complete batches are kept whatever the generation)
+    assert all(not pc.batches for pc in s.counts.values())
     assert sched.stats()["queued"] == 0 and s.results() == []  # partial batches never count
     new = _points(Scenario(track_pitch=150.0), n=2)
     s.start(new, trials=1000, seed=1, max_batches=2)
@@ -180,10 +182,23 @@ def test_scheduler_same_seed_same_counts_and_fair_share(sched):
     wait_until(lambda: not a.busy and not b.busy)
     key = [(r["x"], r["failures"], r["trials"]) for r in a.results()]
     assert key == [(r["x"], r["failures"], r["trials"]) for r in b.results()]
+    # the counts are the sum over batches of the run with each batch's own seed, derived here
+    # from batch_seed and app.fakemc directly (first batch FIRST_BATCH trials, then `trials`)
+    def expected(seed):
+        out = []
+        for _, spec in pts:
+            k = json.dumps(spec, sort_keys=True)
+            runs = [fakemc.run(Scenario.from_spec(spec), n, scheduler.batch_seed(seed, k, b))
+                    for b, n in enumerate([scheduler.FIRST_BATCH] + [1000] * 3)]
+            out.append((sum(r.failures for r in runs), sum(r.trials for r in runs)))
+        return out
+
+    assert [(f, n) for _, f, n in key] == expected(9)
     c = sched.open_session()
     c.start(pts, trials=1000, seed=10, max_batches=4)
     wait_until(lambda: not c.busy)
-    assert [r["failures"] for r in c.results()] != [k[1] for k in key] or True  # other seed runs
+    assert [(r["failures"], r["trials"]) for r in c.results()] == expected(10)
+    assert expected(10) != expected(9)  # another seed is another run (counts are deterministic)
 
 
 def test_scheduler_close_releases_everything(sched):
@@ -193,7 +208,7 @@ def test_scheduler_close_releases_everything(sched):
         s.start(_points(Scenario()), trials=20_000, seed=2, max_batches=10)
     for s in sessions:
         s.close()
-    wait_until(lambda: sched.stats()["in_flight"] == 0, timeout=2.0)
+    wait_until(lambda: sched.stats()["in_flight"] == 0)  # liveness bound (10 s), not a timing
     st = sched.stats()
     assert st["sessions"] == base and st["queued"] == 0
 
