@@ -7,6 +7,7 @@ Statistical tolerances are computed from the trial counts: two estimates agree i
 
 import json
 import math
+import os
 import threading
 
 import numpy as np
@@ -286,18 +287,59 @@ def test_engine_agrees_with_reference(kw):
     assert 0.015 < ref.p_fail < 0.6  # a gap of 30 µrad between the R_d bands: P_fail ≈ 3-6 %
 
 
-def test_lim_with_hundreds_of_windows_runs_in_bounded_memory(monkeypatch):
+#: Runs M2 with the LIM (40 trials) in a fresh interpreter at LIM_COV_BYTES = argv[1] and
+#: prints its detection times and the growth of the peak RSS during the run [kB] (Linux: the
+#: peak, VmHWM, is reset to the current RSS by writing 5 to /proc/self/clear_refs, so the
+#: import's own peak does not hide the run's).
+_M2_LIM_CHILD = """
+import json, sys
+from linkacq import montecarlo as mc
+from linkacq.scenario import preset
+
+def status_kb(field):
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) for line in fh if line.startswith(field + ":"))
+
+mc.LIM_COV_BYTES = int(sys.argv[1])
+sc = preset("M2", model="lim", dof=1)
+with open("/proc/self/clear_refs", "w") as fh:
+    fh.write("5")
+before = status_kb("VmRSS")
+assert status_kb("VmHWM") <= before + 1024, "the peak RSS was not reset"
+res = mc.run(sc, 40, seed=2, executor="serial")
+grown = status_kb("VmHWM") - before
+print(json.dumps({"trials": res.trials, "failures": res.failures,
+                  "times": [float(t) for t in res.detection_times], "grown_kb": grown}))
+"""
+
+
+def _m2_lim_child(cov_bytes):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-c", _M2_LIM_CHILD, str(int(cov_bytes))], cwd=root,
+                       env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True,
+                       text=True, timeout=600)  # a hang bound, not a timing
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_lim_with_hundreds_of_windows_runs_in_bounded_memory():
     """M2 with the LIM has 90 windows per passage (~500 window means per trial): the per-trial
     covariances are processed in row chunks of bounded size (montecarlo.LIM_COV_BYTES), not
-    all at once (40 trials at once would need ~300 MB; a 1000-trial block ~7 GB)."""
-    import resource
+    all at once (40 trials at once would need ~300 MB; a 1000-trial block ~7 GB).
 
-    monkeypatch.setattr(mc, "LIM_COV_BYTES", 16 * 2**20)
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    res = mc.run(preset("M2", model="lim", dof=1), 40, seed=2, executor="serial")
-    grown_mib = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
-    assert res.trials == 40 and 0 <= res.failures <= 40
-    assert grown_mib < 4 * mc.LIM_COV_BYTES / 2**20, grown_mib
+    Measured in a fresh interpreter with its peak reset before the run: the peak RSS of this
+    process was already raised by the tests before it (and in a fresh one by the imports), so
+    its growth said nothing.  (At the default 96 MiB the same child grows by ~230 MB, at 16 MiB by ~30 MB: the
+    bound is tight enough to fail.)  The chunks draw the normals in row
+    order, so the chunk size must not change a single detection time."""
+    small, smaller = _m2_lim_child(16 * 2**20), _m2_lim_child(4 * 2**20)
+    assert small["trials"] == 40
+    assert small["grown_kb"] / 1024 < 4 * 16, small["grown_kb"]
+    assert (small["failures"], small["times"]) == (smaller["failures"], smaller["times"])
 
 
 @pytest.mark.parametrize("model", ["lim", "nlpm", "hsm"])
