@@ -333,9 +333,9 @@ def test_lim_with_hundreds_of_windows_runs_in_bounded_memory():
 
     Measured in a fresh interpreter with its peak reset before the run: the peak RSS of this
     process was already raised by the tests before it (and in a fresh one by the imports), so
-    its growth said nothing.  (At the default 96 MiB the same child grows by ~230 MB, at 16 MiB by ~30 MB: the
-    bound is tight enough to fail.)  The chunks draw the normals in row
-    order, so the chunk size must not change a single detection time."""
+    its growth said nothing.  (At the default 96 MiB the same child grows by ~230 MB, at
+    16 MiB by ~30 MB: the bound can fail.)  The chunks draw the normals in row order, so the
+    chunk size must not change a single detection time."""
     small, smaller = _m2_lim_child(16 * 2**20), _m2_lim_child(4 * 2**20)
     assert small["trials"] == 40
     assert small["grown_kb"] / 1024 < 4 * 16, small["grown_kb"]
