@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import integrate, special
 
+import seed_equations as seed_eq
 from linkacq import analytic as A
 from linkacq import spectra
 from linkacq.scenario import preset
@@ -252,11 +253,14 @@ def test_drift_example_numbers_erratum_3():
 
 
 # --- solvers ----------------------------------------------------------------------------------
-@pytest.mark.parametrize("n, expected", [(8, 0.327), (2, 0.319)])
-def test_tolerable_sigma_seed_erratum_5(n, expected):
-    # D_t' = 0.8 R_d + R_d/4 = 1.05 R_d, target 0.27 %
+@pytest.mark.parametrize("n", [8, 2])
+def test_tolerable_sigma_seed_erratum_5(n):
+    """The seed's drift example (D_t' = 0.8 R_d + R_d/4 = 1.05 R_d, target 0.27 %): the σ that
+    Eq. 6, re-derived with scipy's erfc/quad/brentq (tests/seed_equations.py), puts at the
+    target — 0.327 R_d with 8 tracks, 0.319 with 2, where the paper prints 0.31 (erratum 5).
+    rel 1e-8: both solve to ~1e-12; the quadratures differ at ~1e-12."""
     s = A.tolerable_sigma(RD, 0.8 * RD, 0.0027, n_tracks=n, drift_per_rev=RD / 4)
-    assert s / RD == pytest.approx(expected, abs=0.001)
+    assert s == pytest.approx(seed_eq.tolerable_sigma_eq6(RD, 1.05 * RD, 0.0027, n), rel=1e-8)
     assert A.p_fail(s, RD, 1.05 * RD, n_tracks=n) == pytest.approx(0.0027, rel=1e-8)
 
 

@@ -8,6 +8,7 @@ import sys
 
 import pytest
 
+import seed_equations as seed_eq
 from linkacq import analytic as A
 from linkacq.scenario import preset
 
@@ -95,7 +96,9 @@ def test_scales_preset_m1(run_json):
 def test_tolerance_seed_example(run_json):
     out = run_json("tolerance", "--rd", "135", "--dt", "108", "--target", "0.0027",
                 "--drift-per-rev", "33.75", "--tracks", "8")
-    assert out["tolerable_sigma"] / 135.0 == pytest.approx(0.327, abs=0.001)
+    # the seed's drift example (erratum 5): Eq. 6 re-derived with scipy at D_t' = 108 + 33.75
+    assert out["tolerable_sigma"] == pytest.approx(
+        seed_eq.tolerable_sigma_eq6(135.0, 108.0 + 33.75, 0.0027, 8), rel=1e-8)
     out = run_json("tolerance", "--rd", "135", "--dt", "108", "--target", "0.0027", "--tracks", "8",
                 "--sigma", "40")
     d = out["tolerable_drift_per_rev"]
