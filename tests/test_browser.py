@@ -27,6 +27,8 @@ from pathlib import Path
 import pytest
 from playwright.sync_api import expect  # a dependency of the test command: missing = failure
 
+import seed_equations as seed_eq
+
 pytestmark = pytest.mark.browser
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -139,17 +141,31 @@ def test_liveness(server):
     assert urllib.request.urlopen(server + "/liveness", timeout=5).status == 200
 
 
-def test_page_loads_without_console_errors_and_screenshot(server, page):
+def _default_verdict_numbers():
+    """P_fail and the tolerable pitch of the default scenario (M1: R_d 135 µrad, D_t 203 µrad,
+    γ 67.5 µrad/s, BLWGN 124 µrad/√Hz two-sided up to 50 mHz, target 0.27 %) from the paper's
+    equations re-derived with scipy: σ by Eq. 15 up to f_crit (Eq. 12), P_fail by Eq. 6."""
+    rd, pitch, target = 135.0, 203.0, 0.0027
+    sigma = seed_eq.sigma_blwgn_eq15(124.0, 0.05, seed_eq.f_crit_eq12(67.5, rd))
+    return (seed_eq.p_fail_eq6(sigma, rd, pitch), target,
+            seed_eq.tolerable_pitch_eq6(rd, sigma, target))
+
+
+def test_page_loads_without_console_errors_and_screenshot(server, page, tmp_path):
     page.set_viewport_size({"width": 1400, "height": 1000})
     errors = _open(page, server + "/main")
     wait_until(lambda: page.evaluate(MC_COUNT) >= 6)
     assert errors == []
-    # the card's verdict, as text (its "<=" escaped, not taken for markup)
+    # the card's verdict, as text (its "<=" escaped, not taken for markup), with the numbers
+    # in the card's format (3 and 4 significant digits)
+    p, target, pitch = _default_verdict_numbers()
     expect(page.locator(".key-numbers")).to_contain_text(
-        "misses the target (P_fail 0.0151 > 0.0027)")
-    expect(page.locator(".key-numbers")).to_contain_text("a track pitch <= 157.9 µrad")
-    (ROOT / "assets").mkdir(exist_ok=True)
-    page.screenshot(path=str(ROOT / "assets" / "dashboard.png"))
+        f"misses the target (P_fail {p:.3g} > {target:.3g})")
+    expect(page.locator(".key-numbers")).to_contain_text(f"a track pitch <= {pitch:.4g} µrad")
+    # never over the committed assets/dashboard.png (scripts/refresh-screenshot names it)
+    shot = Path(os.environ.get("LINKACQ_SCREENSHOT") or tmp_path / "dashboard.png")
+    page.screenshot(path=str(shot))
+    assert shot.stat().st_size > 10_000  # a rendered page, not an empty image
 
 
 def test_slider_changes_curves_and_url_restores_state(server, page, context):
