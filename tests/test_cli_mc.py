@@ -73,7 +73,8 @@ def test_conditional_estimator_json_and_reproducible():
 
 
 def test_conditional_on_dask_local_cluster_matches_serial():
-    pytest.importorskip("distributed")
+    import distributed  # noqa: F401  a declared test dependency (the test extra): missing = failure
+
     p = mc(*COND, "--dask", "local", "--workers", "1")
     assert p.returncode == 0, p.stderr
     q = mc(*COND, "--executor", "serial")

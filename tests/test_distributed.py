@@ -1,10 +1,9 @@
 """Executors from a spec string: identical counts on serial, process pool and a real Dask cluster."""
 
+import distributed as dask_distributed  # noqa: F401  a declared test dependency: missing = failure
 import pytest
 
 from linkacq import distributed, montecarlo, scenario
-
-pytest.importorskip("distributed")
 
 TRIALS, SEED = 3500, 11  # 4 blocks, the last one partial
 
@@ -65,18 +64,15 @@ def test_bad_workers_and_timeout():
         distributed.make_executor("tcp://127.0.0.1:8786", timeout=0)
 
 
-@pytest.mark.timeout(30)
+@pytest.mark.timeout(30)  # the hang bound: the 1 s timeout must end the wait
 def test_unreachable_scheduler_fails_within_the_timeout():
     import socket
-    import time
 
     with socket.socket() as s:  # a free port that nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    t0 = time.perf_counter()
-    with pytest.raises(ValueError, match="cannot reach a Dask scheduler"):
+    with pytest.raises(ValueError, match=r"cannot reach a Dask scheduler .* within 1 s"):
         distributed.make_executor(f"tcp://127.0.0.1:{port}", timeout=1.0)
-    assert time.perf_counter() - t0 < 15
 
 
 def test_missing_dask_gives_an_install_hint(monkeypatch):
