@@ -50,3 +50,21 @@ def f_crit_eq12(scan_speed, rd):
 def sigma_blwgn_eq15(lsd_two_sided, f_cut, f_max):
     """Eq. 15 for a flat two-sided LSD A up to f_cut: σ = sqrt(2 ∫_0^{f_max} A² df) [µrad]."""
     return math.sqrt(2.0 * lsd_two_sided**2 * min(f_cut, f_max))
+
+
+def window_radius_eq3(n, rd, waist, y_int):
+    """R_d(n) of window n from Eq. 2 (window 1 at R_d) and Eq. 3 (the same E_crit in window n):
+    exp(−2R_d(n)²/w²)[erf(√2 n y/w) − erf(√2 (n−1) y/w)] = exp(−2R_d²/w²) erf(√2 y/w) [µrad]."""
+    a = math.sqrt(2.0) * y_int / waist
+    ratio = math.erf(a) / (math.erf(n * a) - math.erf((n - 1) * a))
+    return math.sqrt(rd**2 - 0.5 * waist**2 * math.log(ratio))
+
+
+def revolution_time_eq8(sigma_uc, scan_speed):
+    """Eq. 8: T_rev = sqrt(π/2) σ_uc 2π / γ [s]."""
+    return math.sqrt(math.pi / 2.0) * sigma_uc * 2.0 * math.pi / scan_speed
+
+
+def lorentzian_acf_eq10(tau, f_rolloff):
+    """Eq. 10: r_xx(τ) = exp(−2π |τ| f_r)."""
+    return math.exp(-2.0 * math.pi * abs(tau) * f_rolloff)

@@ -34,7 +34,10 @@ def test_rd2_seed_value():
     # R_d = w and y_int = w/2 (M1: γ T_int = 67.5 µrad = R_d/2): R_d(2) = 0.7345 R_d
     e = A.critical_energy(RD, RD, 67.5, 1.0)
     r2 = A.window_detection_radius(2, e, RD, 67.5, 1.0)
-    assert r2 / RD == pytest.approx(0.7345, abs=5e-5)
+    assert r2 == pytest.approx(seed_eq.window_radius_eq3(2, RD, RD, RD / 2), rel=1e-9)
+    # the paper's 0.74 R_d is read off its intensity-profile plot (0.7345 rounds to 0.73): the
+    # reproduction's rule for quoted numbers, 2 %
+    assert r2 / RD == pytest.approx(0.74, rel=0.02)
     radii = A.window_radii(RD, RD, 67.5, 1.0, 3)
     assert radii[0] == pytest.approx(RD, rel=1e-12)
     assert radii[1] == pytest.approx(r2, rel=1e-12)
@@ -309,14 +312,22 @@ def test_tolerable_pitch_gap_limit_round_trip_and_edges():
 
 # --- Section 4 --------------------------------------------------------------------------------
 def test_revolution_time_seed():
-    assert A.revolution_time(872.0, 67.5) == pytest.approx(101.7, abs=0.05)
-    assert A.revolution_time(291.0, 1.4e4) == pytest.approx(0.1637, abs=5e-5)
+    # Eq. 8 written out again, and the paper's values (102 s, 0.164 s: half a printed unit)
+    for sigma_uc, gamma, printed, half_unit in [(872.0, 67.5, 102.0, 0.5), (291.0, 1.4e4, 0.164, 5e-4)]:
+        t = A.revolution_time(sigma_uc, gamma)
+        assert t == pytest.approx(seed_eq.revolution_time_eq8(sigma_uc, gamma), rel=1e-12)
+        assert t == pytest.approx(printed, abs=half_unit)
 
 
 def test_track_correlation_seed():
+    # Eq. 10 at T_rev of Eq. 8 (both written out again), and the paper's 36 % (M2) and 77 %
+    # (4 × γ), printed to 2 digits
     lor = spectra.Lorentzian(lsd=math.sqrt(160.0), f_rolloff=1.0)
-    assert A.track_correlation(lor, 291.0, 1.4e4) == pytest.approx(0.358, abs=5e-4)
-    assert A.track_correlation(lor, 291.0, 4 * 1.4e4) == pytest.approx(0.773, abs=5e-4)
+    for gamma, printed in [(1.4e4, 0.36), (4 * 1.4e4, 0.77)]:
+        rho = A.track_correlation(lor, 291.0, gamma)
+        want = seed_eq.lorentzian_acf_eq10(seed_eq.revolution_time_eq8(291.0, gamma), 1.0)
+        assert rho == pytest.approx(want, rel=1e-9)
+        assert rho == pytest.approx(printed, abs=0.005)
     assert A.track_correlation(lor, 872.0, 67.5) < 1e-100  # M1: negligible
 
 
@@ -331,7 +342,7 @@ def test_gamma_min_and_inverse():
 def test_correlated_track_heuristic():
     assert A.correlated_track_p_fail(0.01, 0.0) == 0.01
     assert A.correlated_track_p_fail(0.01, 1.0) == 0.0  # erratum 8: the heuristic's flaw
-    assert A.correlated_track_p_fail(0.01, 0.358) == pytest.approx(0.00642)
+    assert A.correlated_track_p_fail(0.01, 0.358) == pytest.approx(0.01 * (1 - 0.358))  # Sec. 4.1
 
 
 def test_time_scales_and_frequencies():
@@ -414,11 +425,11 @@ def test_scales_verdict_says_why_and_names_the_remedies(changes, branch):
 def test_scales_m1():
     sc = A.scales(preset("M1"))
     assert set(A.SCALES_UNITS) >= set(sc)
-    assert sc["T_rev"] == pytest.approx(101.73, abs=0.01)
+    assert sc["T_rev"] == pytest.approx(seed_eq.revolution_time_eq8(872.0, 67.5), rel=1e-12)
     assert sc["T_pass"] == pytest.approx(4.0)
-    assert sc["f_crit"] == pytest.approx(0.125)
+    assert sc["f_crit"] == pytest.approx(seed_eq.f_crit_eq12(67.5, RD))
     assert sc["f_ny"] == pytest.approx(0.5)
-    assert sc["rd2"] == pytest.approx(0.7345 * RD, abs=0.01)
+    assert sc["rd2"] == pytest.approx(seed_eq.window_radius_eq3(2, RD, RD, RD / 2), rel=1e-9)
     assert sc["overlap"] == pytest.approx(2 * RD - 203.0)
     assert sc["sigma_f_crit"] == pytest.approx(124.0 * math.sqrt(2 * 0.05))
     assert sc["p_fail"] == pytest.approx(A.p_fail(sc["sigma_f_crit"], RD, 203.0), rel=1e-12)
@@ -429,7 +440,8 @@ def test_scales_m1():
 def test_scales_m2_gamma_min_and_rho():
     sc = A.scales(preset("M2"))
     assert sc["gamma_min"] == pytest.approx(1.44e4, rel=2e-3)
-    assert sc["rho_T_rev"] == pytest.approx(0.358, abs=5e-4)
+    assert sc["rho_T_rev"] == pytest.approx(
+        seed_eq.lorentzian_acf_eq10(seed_eq.revolution_time_eq8(291.0, 1.4e4), 1.0), rel=1e-9)
     assert sc["f_crit"] == pytest.approx(140.0)
 
 

@@ -88,9 +88,9 @@ def test_scales_preset_m1(run_json):
     for key in ("T_rev", "T_pass", "f_crit", "f_ny", "gamma_min", "rd2", "sigma_f_crit",
                 "tolerable_sigma", "p_fail"):
         assert key in out
-    assert out["T_rev"] == pytest.approx(101.73, abs=0.01)
-    assert out["f_crit"] == pytest.approx(0.125)
-    assert out["rd2"] == pytest.approx(0.7345 * 135.0, abs=0.01)
+    assert out["T_rev"] == pytest.approx(seed_eq.revolution_time_eq8(872.0, 67.5), rel=1e-9)
+    assert out["f_crit"] == pytest.approx(seed_eq.f_crit_eq12(67.5, 135.0))
+    assert out["rd2"] == pytest.approx(seed_eq.window_radius_eq3(2, 135.0, 135.0, 67.5), rel=1e-9)
 
 
 def test_tolerance_seed_example(run_json):
