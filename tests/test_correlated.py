@@ -131,22 +131,59 @@ def test_two_window_miss_matches_conditional_quadrature():
         assert g == pytest.approx(ref, abs=1e-10), (c, g, ref)
 
 
+def _four_window_scenario():
+    return preset("M1", integration_time=1.0, model="lim", psd_shape="blwgn", lsd=124.0,
+                  f_cut=0.1)
+
+
 def _four_window_p_fail():
-    sc = preset("M1", integration_time=1.0, model="lim", psd_shape="blwgn", lsd=124.0, f_cut=0.1)
+    """M1 at T_int = 1 s (4 windows), 2 tracks, 3 nodes per sub-interval (6 and 10 nodes move
+    P_fail by < 2e-6), abseps 1e-5: (P_fail, error estimate)."""
     assert analytic.n_windows_in_passage(R, GAMMA, 1.0) == 4
-    return correlated.lim_p_fail(sc.spectrum(), R, D, R, GAMMA, 1.0, n_tracks=2, nodes=3,
-                                 abseps=1e-5, return_error=True)
+    return correlated.lim_p_fail(_four_window_scenario().spectrum(), R, D, R, GAMMA, 1.0,
+                                 n_tracks=2, nodes=3, abseps=1e-5, return_error=True)
 
 
-def test_exact_lim_is_the_same_on_every_call_and_in_another_process():
+@pytest.fixture(scope="module")
+def four_window():
+    return _four_window_p_fail()
+
+
+def _four_window_misses():
+    """P_k and its error at a few offsets of the 4-window case (the integral alone: cheap)."""
+    cov = correlated.lim_window_covariance(_four_window_scenario().spectrum(), 1.0, 2)
+    radii = correlated.lim_window_radii(R, R, GAMMA, 1.0, 2)
+    p, err = correlated._track_miss_qmc(np.array([10.0, 80.0, 150.0]), radii, cov, 1e-5)
+    return [float(v) for v in p] + [float(v) for v in err]
+
+
+def test_exact_lim_is_the_same_on_every_call_and_in_another_process(four_window):
     """scipy's multivariate normal CDF is a randomised QMC; the exact LIM must not be a draw
-    (the figures' point store reuses it): bit-identical results, here and in a fresh process."""
-    first = _four_window_p_fail()
-    assert _four_window_p_fail() == first
+    (the figures' point store reuses it): bit-identical results on a second call, and the miss
+    integral bit-identical in a fresh process."""
+    assert _four_window_p_fail() == four_window
     code = ("import sys; sys.path.insert(0, 'tests'); import test_correlated as t; "
-            "print(repr(t._four_window_p_fail()))")
+            "print(repr(t._four_window_misses()))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
                          cwd=Path(__file__).resolve().parents[1], check=True)
-    assert out.stdout.strip() == repr(first)
-    p, err = first
+    assert out.stdout.strip() == repr(_four_window_misses())
+    p, err = four_window
     assert 0 < err < 1e-3 * p  # the stated error estimate is small against MC errors (~1 %)
+
+
+def test_four_window_exact_lim_matches_brute_force_sampling(four_window):
+    """The whole assembly (offsets, tracks, window radii, the product) against sampling it:
+    x_t uniform on [0, D_t/2], independent tracks k = 0, 1, jointly Gaussian window means per
+    track (numpy), a miss iff every window of every track misses (Eq. 6 with correlated
+    windows).  4 standard errors of the sampling plus the stated error estimate."""
+    cov = correlated.lim_window_covariance(_four_window_scenario().spectrum(), 1.0, 2)
+    radii = correlated.lim_window_radii(R, R, GAMMA, 1.0, 2)
+    n = 400_000
+    rng = np.random.default_rng(2022)
+    x = rng.uniform(0.0, D / 2, n)
+    m = rng.multivariate_normal(np.zeros(4), cov, size=(n, 2))
+    offsets = x[:, None, None] - np.array([0.0, D])[None, :, None]
+    miss = np.all(np.abs(offsets - m) >= radii, axis=(1, 2)).mean()
+    p, err = four_window
+    se = np.sqrt(p * (1 - p) / n)
+    assert abs(miss - p) <= 4 * se + err, (miss, p, se, err)
