@@ -23,10 +23,12 @@ with errors far above the requested ``abseps`` (1.5e-5 per rectangle seen at abs
 Instead P_k is one integral: Genz's separation of variables applied to the miss region itself
 (each window mean, given the earlier ones, must lie outside one interval — a union of two
 half-lines), evaluated with scrambled Sobol points from a fixed seed (:data:`QMC_SEED`), so
-every call on every machine gives the same value.  Its error is estimated as 4.07 standard
-errors over :data:`QMC_SCRAMBLES` independent scramblings (a 99.9 % Student-t bound) and refined per offset until it is ≤
-``abseps`` (or the point limit); :func:`lim_p_fail` with ``return_error=True`` returns the
-propagated estimate.
+every call gives the same value, on every machine with the same numpy and scipy (their
+generator and Sobol scrambling fix the points).  Its error is estimated as 4.07 standard
+errors over :data:`QMC_SCRAMBLES` independent scramblings (Student's t, 99.9 % two-sided, if
+the scrambled means are normal) and refined per offset until it is ≤ ``abseps`` or the point
+limit is reached; :func:`lim_p_fail` with ``return_error=True`` returns the propagated
+estimate (M1 at T_int = 1 s, 4 windows: P_fail 0.02578, error 8e-6 at abseps 1e-5).
 """
 
 from __future__ import annotations
