@@ -28,7 +28,7 @@ generator and Sobol scrambling fix the points).  Its error is estimated as 4.07 
 errors over :data:`QMC_SCRAMBLES` independent scramblings (Student's t, 99.9 % two-sided, if
 the scrambled means are normal) and refined per offset until it is ≤ ``abseps`` or the point
 limit is reached; :func:`lim_p_fail` with ``return_error=True`` returns the propagated
-estimate (M1 at T_int = 1 s, 4 windows: P_fail 0.02578, error 8e-6 at abseps 1e-5).
+estimate (M1 at T_int = 1 s, 4 windows, 6 nodes, abseps 1e-5: P_fail 0.02578, error 8e-6).
 """
 
 from __future__ import annotations
