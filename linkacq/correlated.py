@@ -100,7 +100,9 @@ def _track_miss(offsets, radii, dist):
         # window mean below c − R (pattern False) or above c + R (pattern True)
         lo = np.where(pattern, offsets[:, None] + radii, -np.inf)
         hi = np.where(pattern, np.inf, offsets[:, None] - radii)
-        total += np.atleast_1d(dist.cdf(hi, lower_limit=lo))
+        # exact (no draw) in one or two dimensions; a fixed generator should it ever be used
+        # in more
+        total += np.atleast_1d(dist.cdf(hi, lower_limit=lo, rng=np.random.default_rng(QMC_SEED)))
     return np.clip(total, 0.0, 1.0)
 
 
