@@ -228,7 +228,11 @@ def test_sum_is_sum_of_parts():
 # ----------------------------------------------------------------------------- helpers
 def test_correlation_width():
     b = BLWGN(1.0, 0.8)
-    assert b.correlation_width() == pytest.approx(0.35000131 / 0.8, rel=1e-6)
+    # ρ = sinc(2 f_cut τ) (np.sinc: sin(πx)/(πx)) first reaches 1/e at the root x of sinc = 1/e
+    from scipy.optimize import brentq
+
+    x = brentq(lambda x: np.sinc(x) - math.exp(-1.0), 0.1, 0.99, xtol=1e-15)
+    assert b.correlation_width() == pytest.approx(x / (2 * 0.8), rel=1e-6)
     assert b.correlation_width(0.0) == pytest.approx(b.tau_wn, rel=1e-9)
     assert b.tau_wn == pytest.approx(1.0 / 1.6)
     lo = Lorentzian(1.0, 0.05)
