@@ -44,7 +44,7 @@ from . import analytic, cost
 from .scan import Spiral
 from .scenario import ScenarioError
 
-__all__ = ["AcquisitionTime", "acquisition_time", "passages", "time_estimate"]
+__all__ = ["AcquisitionTime", "acquisition_time", "analytic_jitter", "passages", "time_estimate"]
 
 #: Quadrature of the target distribution: equal-probability strata in radius × angles.
 N_RADIUS = 1024
@@ -102,7 +102,7 @@ class AcquisitionTime:
         }
 
 
-def _jitter(sc) -> tuple[float, float]:
+def analytic_jitter(sc) -> tuple[float, float]:
     """(σ, R_d) of the analytic model (as :func:`linkacq.analytic.scales`)."""
     rd = analytic.operating_radius(sc)
     spec = sc.spectrum()
@@ -129,12 +129,13 @@ def _reach_tracks(sc, sigma: float, rd: float) -> int:
     return int(min(in_scan, 2.0 * reach / d_min + 3.0))
 
 
-def time_estimate(sc, sigma: float | None = None, rd: float | None = None) -> cost.Estimate:
+def time_estimate(sc, sigma: float | None = None, rd: float | None = None,
+                  n_targets: int = N_RADIUS * N_ANGLE) -> cost.Estimate:
     """Memory and work of :func:`acquisition_time` for a scenario."""
     if sigma is None or rd is None:
-        sigma, rd = _jitter(sc)
+        sigma, rd = analytic_jitter(sc)
     k = _reach_tracks(sc, sigma, rd) + 1
-    n_t = N_RADIUS * N_ANGLE
+    n_t = int(n_targets)
     scans = int(sc.max_scans)
     events = n_t * k * scans
     return cost.Estimate("the acquisition time", bytes=8.0 * (6 * n_t * k + 3 * events),
@@ -188,30 +189,32 @@ def passages(sc, r, phi, sigma: float, rd: float, k_max: int):
     return np.concatenate([np.zeros_like(r), t], axis=1), np.concatenate([q0, q], axis=1)
 
 
-def _targets(sc):
+def _targets(sc, n_radius: int = N_RADIUS, n_angle: int = N_ANGLE):
     """Quadrature nodes of the targets inside the scan: (r, φ, weight)."""
     p_in = -math.expm1(-0.5 * (sc.r_max / sc.sigma_uc) ** 2)
-    u = (np.arange(N_RADIUS) + 0.5) / N_RADIUS * p_in
+    u = (np.arange(n_radius) + 0.5) / n_radius * p_in
     r = sc.sigma_uc * np.sqrt(-2.0 * np.log1p(-u))  # Rayleigh quantiles
-    phi = 2.0 * math.pi * (np.arange(N_ANGLE) + 0.5) / N_ANGLE
+    phi = 2.0 * math.pi * (np.arange(n_angle) + 0.5) / n_angle
     rr, pp = np.meshgrid(r, phi, indexing="ij")
     w = np.full(rr.size, p_in / rr.size)
     return rr.ravel(), pp.ravel(), w, p_in
 
 
-def acquisition_time(sc) -> AcquisitionTime:
-    """The acquisition-time distribution of scenario ``sc`` (see the module docstring)."""
-    sigma, rd = _jitter(sc)
+def acquisition_time(sc, n_radius: int = N_RADIUS, n_angle: int = N_ANGLE) -> AcquisitionTime:
+    """The acquisition-time distribution of scenario ``sc`` (see the module docstring);
+    ``n_radius`` × ``n_angle`` quadrature nodes over the targets (a search may use fewer)."""
+    sigma, rd = analytic_jitter(sc)
     if not _least_pitch(sc) > 0.0:
         raise ScenarioError(
             f"drift_per_rev = {sc.drift_per_rev:g} µrad/rev: the beam drifts inwards by at least "
             f"the track pitch D_t = {sc.track_pitch:g} µrad per revolution within the scan, so the "
             "scan does not pass every target; acquisition time allowed for drift_per_rev > "
             f"−D_t·R0/R_max = {-sc.track_pitch * sc.drift_reference_radius / sc.r_max:.4g} µrad/rev")
-    cost.check(time_estimate(sc, sigma, rd), sc, lambda s: time_estimate(s),
+    n_t = int(n_radius) * int(n_angle)
+    cost.check(time_estimate(sc, sigma, rd, n_t), sc, lambda s: time_estimate(s, n_targets=n_t),
                ("sigma_uc", "track_pitch", "max_scans", "lsd", "rms"))
     k_max = _reach_tracks(sc, sigma, rd)
-    r, phi, w, p_in = _targets(sc)
+    r, phi, w, p_in = _targets(sc, int(n_radius), int(n_angle))
     t, q = passages(sc, r, phi, sigma, rd, k_max)
     T = Spiral.from_scenario(sc).t_end
     miss = np.prod(q, axis=1)  # one scan misses (Eq. 5 over the passages)

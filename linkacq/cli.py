@@ -29,7 +29,7 @@ from .scenario import (ACQUISITION_TIME_PARAMETERS, Choice, Count, Quantity, Sce
 __all__ = ["CLIError", "add_scenario_arguments", "emit", "int_arg", "main", "scenario_from_args"]
 
 #: Sub-command modules, in the order they appear in ``linkacq --help``.
-COMMAND_MODULES = ["analytic", "acqtime", "mc", "sweep", "figures", "serve"]
+COMMAND_MODULES = ["analytic", "acqtime", "design", "mc", "sweep", "figures", "serve"]
 
 
 class CLIError(Exception):
@@ -284,6 +284,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("linkacq: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (`linkacq … | head`): not an error of ours
+        try:
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 -- so the exit flush is quiet
+        except OSError:
+            pass
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -47,7 +47,7 @@ def test_one_scan_misses_with_eq6_away_from_the_centre():
     """Targets far from the centre see tracks on both sides: the product of Eq. 4 over the
     passages averaged over the offset is Eq. 6's P_fail (σ, R_d of analytic.scales)."""
     sc = Scenario(**PRESETS["M1"], max_scans=1)
-    sigma, rd = acqtime._jitter(sc)
+    sigma, rd = acqtime.analytic_jitter(sc)
     assert sigma == pytest.approx(analytic.scales(sc)["sigma_f_crit"])
     r = 2000.0 + np.linspace(0.0, sc.track_pitch, 4000, endpoint=False)
     _, q = acqtime.passages(sc, r, np.ones_like(r), sigma, rd, 8)
@@ -59,7 +59,7 @@ def _brute_force(sc, n, seed):
     """Targets drawn at random, each passage's radial jitter drawn, re-scans played out."""
     rng = np.random.default_rng(seed)
     sp = Spiral.from_scenario(sc)
-    sigma, rd = acqtime._jitter(sc)
+    sigma, rd = acqtime.analytic_jitter(sc)
     out = np.full(n, np.inf)
     x, y = rng.normal(0.0, sc.sigma_uc, (2, n))
     r, phi = np.hypot(x, y), np.mod(np.arctan2(y, x), 2 * math.pi)
