@@ -23,7 +23,7 @@ from linkacq.scenario import Scenario
 #: Views whose x axis is a scenario parameter that Monte Carlo can sweep.
 MC_VIEWS = ("rms", "fcut", "gamma")
 #: All views, in tab order.
-VIEWS = ("rms", "fcut", "gamma", "geometry", "spectrum", "beam", "time")
+VIEWS = ("rms", "fcut", "gamma", "geometry", "spectrum", "beam", "time", "design")
 VIEW_TITLES = {
     "rms": "P_fail vs jitter RMS",
     "fcut": "P_fail vs cut-off frequency",
@@ -32,6 +32,7 @@ VIEW_TITLES = {
     "spectrum": "Spectrum & autocorrelation",
     "beam": "Beam & windows",
     "time": "Acquisition time",
+    "design": "Design",
 }
 
 #: Floor for probabilities on log axes (analytic values can underflow to 0).
@@ -468,8 +469,40 @@ def _sci(v, unit: str) -> str:
     return "never (fewer are acquired)" if v is None else f"{v:.4g} {unit}"
 
 
+# --------------------------------------------------------------------------------------------
+# view 8: design (linkacq.design)
+# --------------------------------------------------------------------------------------------
+#: Series of the design view.
+DESIGN_FRONT, DESIGN_CURRENT, DESIGN_BEST = "Pareto front", "this design", "optimum"
+#: The fields the design view's optimum sets.
+DESIGN_FIELDS = ("track_pitch", "scan_speed", "integration_time", "reference_integration_time")
+
+
+def design_data(sc: Scenario) -> ViewData:
+    """The Pareto front (mean acquisition time vs analytic P_fail) of pitch, speed and T_int
+    around the scenario, the scenario itself and the optimum for its required P_fail."""
+    from linkacq import design
+
+    r = design.optimise(sc, n_grid=cost.DESIGN_VIEW_GRID,
+                        refinements=cost.DESIGN_VIEW_REFINEMENTS)
+    here = design.evaluate(sc, design.SEARCH_QUADRATURE)
+    vd = ViewData("design", "mean acquisition time [s]", "P_fail (analytic, Eq. 6)", logx=True)
+    vd.curves[DESIGN_FRONT] = (np.array([d.mean_s for d in r.front], float),
+                               np.maximum([d.p_fail for d in r.front], P_FLOOR))
+    vd.points[DESIGN_CURRENT] = (_finite_or_nan(here.mean_s), max(here.p_fail, P_FLOOR))
+    best = r.best
+    vd.points[DESIGN_BEST] = ((_finite_or_nan(best.mean_s), max(best.p_fail, P_FLOOR))
+                              if best else (float("nan"), float("nan")))
+    vd.hlines = {"required P_fail": float(sc.target_p_fail)}
+    vd.extra["optimum"] = ({k: r.scenario.get(k) for k in DESIGN_FIELDS} if best else None)
+    vd.note = r.verdict + "".join(f" Note: {n}." for n in r.notes) + (
+        " The Monte Carlo of the applied design runs as for any scenario (key numbers)."
+        if best else "")
+    return vd
+
+
 BUILDERS = {"rms": rms_data, "fcut": fcut_data, "gamma": gamma_data, "spectrum": spectrum_data,
-            "beam": beam_data, "time": time_data}
+            "beam": beam_data, "time": time_data, "design": design_data}
 
 
 def view_data(view: str, sc: Scenario, seed: int = 0) -> ViewData:

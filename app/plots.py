@@ -365,3 +365,40 @@ def time_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
     if backend == "bokeh":
         extra.update(responsive=True, min_height=420, framewise=True, tools=["hover", "save"])
     return hv.Overlay(_rescaling(layers, backend)).opts(**extra)
+
+
+def design_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
+    """View 8: the Pareto front (time vs analytic P_fail), this design, the optimum and the
+    required P_fail."""
+    from .curves import DESIGN_BEST, DESIGN_CURRENT, DESIGN_FRONT
+
+    t, p = vd.curves[DESIGN_FRONT]
+    finite = [np.asarray(t, float)[np.isfinite(t)]] + [
+        np.array([x for x, _ in vd.points.values() if np.isfinite(x)], float)]
+    allt = np.concatenate(finite)
+    allp = np.concatenate([np.asarray(p, float)[np.isfinite(p)],
+                           [y for _, y in vd.points.values() if np.isfinite(y)],
+                           list(vd.hlines.values())])
+    t_rng = (float(allt.min()) / 1.5, float(allt.max()) * 1.5) if allt.size else (0.1, 10.0)
+    p_rng = (max(float(allp.min()) / 3.0, P_FLOOR), min(float(allp.max()) * 3.0, 1.0)) \
+        if allp.size else (1e-4, 1.0)
+    kd = hv.Dimension("t", label=vd.x_label, range=t_rng)
+    vdim = hv.Dimension("P_fail", label=vd.y_label, range=p_rng)
+    layers = [hv.Curve((t, p), kd, vdim, label=DESIGN_FRONT, datatype=COLUMNS)
+              .opts(backend=backend, **_line(backend, "#4477AA")),
+              hv.Scatter((t, p), kd, vdim, label=DESIGN_FRONT, datatype=COLUMNS)
+              .opts(backend=backend, color="#4477AA")]
+    for name, color, marker in ((DESIGN_CURRENT, "#EE6677", "circle"),
+                                (DESIGN_BEST, "#228833", "star")):
+        x, y = vd.points[name]
+        pts = hv.Points(([x], [y]), [kd, vdim], label=name)
+        layers.append(pts.opts(backend=backend, color=color, marker=marker,
+                               **({"size": 14} if backend == "bokeh" else {"s": 120})))
+    for y in vd.hlines.values():
+        layers.append(hv.HLine(y, kdims=[kd, vdim]).opts(backend=backend,
+                                                         **_mark(backend, "#AA3377")))
+    extra = dict(logx=True, logy=True, show_grid=True, legend_position="top_right",
+                 title="Design: acquisition time vs P_fail (required P_fail dashed)")
+    if backend == "bokeh":
+        extra.update(responsive=True, min_height=420, framewise=True, tools=["hover", "save"])
+    return hv.Overlay(_rescaling(layers, backend)).opts(**extra)

@@ -138,8 +138,10 @@ def time_estimate(sc, sigma: float | None = None, rd: float | None = None,
     n_t = int(n_targets)
     scans = int(sc.max_scans)
     events = n_t * k * scans
+    # work in the cost model's currency (~30 ns a unit where tight): measured 0.07 s for M1 and
+    # 0.11 s for M2 (8,192 targets, 9 and 12 passages, 10 scans) on one core
     return cost.Estimate("the acquisition time", bytes=8.0 * (6 * n_t * k + 3 * events),
-                         work=40.0 * n_t * k + 30.0 * events,
+                         work=3.0 * n_t * k * (1 + scans),
                          sizes={"passages per target that can detect it": k, "scans": scans})
 
 

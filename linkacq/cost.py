@@ -477,6 +477,11 @@ VIEW_GRID = 160
 _ASYM_SIGMA, _ASYM_X, _EXACT_WINDOWS_MAX = 48, 201, 8
 
 
+#: The dashboard's design view searches a coarser grid than ``linkacq design``.
+DESIGN_VIEW_GRID = 5
+DESIGN_VIEW_REFINEMENTS = 1
+
+
 def view_estimate(view: str, sc: Scenario) -> Estimate:
     """Cost of one dashboard view (app/curves.py), including the card's :func:`scales`."""
     est = scales_estimate(sc)
@@ -500,6 +505,14 @@ def view_estimate(view: str, sc: Scenario) -> Estimate:
                 cells = _ASYM_SIGMA * _ASYM_X * float(k)
                 est = est + Estimate("window asymptote", 8.0 * _F8 * cells + 4.0 * _F8 * n_w,
                                      u * cells * 3.0, {"windows per passage": n_w})
+    elif view == "design":
+        from .acqtime import time_estimate
+        from .design import SEARCH_QUADRATURE, evaluations
+
+        n = evaluations(sc, n_grid=DESIGN_VIEW_GRID, refinements=DESIGN_VIEW_REFINEMENTS)
+        one = time_estimate(sc, n_targets=SEARCH_QUADRATURE[0] * SEARCH_QUADRATURE[1])
+        est = est + Estimate("design search", one.bytes, n * (one.work + 2e5),
+                             {"designs evaluated": n, **one.sizes})
     elif view == "time":
         from .acqtime import time_estimate
 

@@ -16,8 +16,9 @@ checks the optimum by Monte Carlo of the chosen detection model:
   if the 95 % interval lies above the target, the design is moved back inside the constraint
   (the analytic target is lowered by the ratio found) and checked again, at most
   ``MC_ROUNDS`` times.
-* **Pareto front**: the designs evaluated (each (γ, T_int) at several pitches around its
-  optimum) that no other beats in both time and P_fail.
+* **Pareto front**: of the designs evaluated (the grid's, each at its largest feasible pitch,
+  and the optimum's pitch varied at its γ and T_int), those no other beats in both time and
+  P_fail.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from . import acqtime, analytic
 from .scenario import Scenario, ScenarioError
 
 __all__ = ["FREE", "OBJECTIVES", "Design", "DesignResult", "default_bounds", "evaluate",
-           "optimise", "pareto_front"]
+           "evaluations", "optimise", "pareto_front"]
 
 #: Parameters the optimiser may change.
 FREE = ("track_pitch", "scan_speed", "integration_time")
@@ -40,8 +41,10 @@ OBJECTIVES = ("mean", "p95")
 #: Grid points per free log axis (γ, T_int), and refinements around the best cell.
 N_GRID = 9
 REFINEMENTS = 2
-#: Pitch multipliers around each (γ, T_int)'s largest feasible pitch, for the Pareto front.
-FRONT_PITCH_FACTORS = (0.5, 0.7, 0.85, 1.0, 1.2, 1.5)
+#: Pitch multipliers around the optimum's pitch (at its γ, T_int), for the Pareto front: with
+#: the grid's designs (each at its largest feasible pitch) they are the designs evaluated, of
+#: which the front keeps those no other beats in both time and P_fail.
+FRONT_PITCH_FACTORS = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.1, 1.25, 1.5, 1.75, 2.0)
 #: Monte Carlo rounds at most (each may lower the analytic target).
 MC_ROUNDS = 3
 #: Quadrature of the acquisition time during the search (the final design uses the default).
@@ -161,19 +164,32 @@ def _largest_pitch(sc: Scenario, target: float, lo: float, hi: float) -> float |
     return min(d, hi)
 
 
+def evaluations(sc: Scenario, free=FREE, n_grid: int = N_GRID,
+                refinements: int = REFINEMENTS) -> int:
+    """Designs :func:`optimise` evaluates at most (for the cost model)."""
+    axes = sum(1 for f in ("scan_speed", "integration_time")
+               if f in free and not (f == "integration_time" and sc.detection_mode == "fixed_rd"))
+    per_grid = n_grid ** axes
+    fine = 6 ** axes
+    pitch = len(FRONT_PITCH_FACTORS) if "track_pitch" in free else 0
+    return int(per_grid + refinements * fine + pitch + 1)
+
+
 def _axis(lo: float, hi: float, n: int) -> np.ndarray:
     return np.geomspace(lo, hi, n) if hi > lo else np.array([lo])
 
 
 def optimise(sc: Scenario, target: float | None = None, free=FREE, objective: str = "mean",
              bounds: dict | None = None, mc_trials: int = 0, seed: int = 0,
-             mc_run: Callable | None = None, n_grid: int = N_GRID) -> DesignResult:
+             mc_run: Callable | None = None, n_grid: int = N_GRID,
+             refinements: int = REFINEMENTS) -> DesignResult:
     """The design minimising ``objective`` subject to analytic P_fail <= ``target`` (default the
     scenario's target_p_fail) over the ``free`` parameters within ``bounds`` (default
     :func:`default_bounds`), checked by ``mc_trials`` Monte Carlo trials (0: no check).
 
     ``mc_run(scenario, trials, seed)`` → an object with ``p_fail`` and ``ci95`` (default
-    :func:`linkacq.montecarlo.run`, serial).
+    :func:`linkacq.montecarlo.run`, serial).  ``n_grid`` points per searched log axis and
+    ``refinements`` finer grids around the best cell (fewer for a quick answer).
     """
     target = float(sc.target_p_fail if target is None else target)
     free, bnds = _check(sc, free, bounds, objective, target)
@@ -188,7 +204,7 @@ def optimise(sc: Scenario, target: float | None = None, free=FREE, objective: st
     analytic_target = target
     rounds = []
     for _ in range(max(1, MC_ROUNDS if mc_trials else 1)):
-        result = _search(base, analytic_target, free, bnds, objective, n_grid)
+        result = _search(base, analytic_target, free, bnds, objective, n_grid, refinements)
         if not mc_trials or result.best is None:
             break
         best_sc = Scenario(**result.scenario)
@@ -247,7 +263,8 @@ def _s(v):
     return "never" if v is None else f"{v:.4g} s"
 
 
-def _search(base: Scenario, target: float, free, bnds, objective, n_grid) -> DesignResult:
+def _search(base: Scenario, target: float, free, bnds, objective, n_grid,
+            refinements=REFINEMENTS) -> DesignResult:
     evaluated: list[Design] = []
     best: tuple[float, Design, Scenario] | None = None
     g_lo, g_hi = bnds["scan_speed"] if "scan_speed" in free else (base.scan_speed,) * 2
@@ -281,7 +298,7 @@ def _search(base: Scenario, target: float, free, bnds, objective, n_grid) -> Des
         return cache[key]
 
     gammas, tints = _axis(g_lo, g_hi, n_grid), _axis(t_lo, t_hi, n_grid)
-    for _ in range(REFINEMENTS + 1):
+    for _ in range(int(refinements) + 1):
         for g in gammas:
             for t in tints:
                 got = at(g, t)
@@ -298,7 +315,7 @@ def _search(base: Scenario, target: float, free, bnds, objective, n_grid) -> Des
     if best is not None:
         final = evaluate(best[2])  # the default (fine) quadrature for the answer
         best = (final.objective(objective), final, best[2])
-        front = pareto_front(_front_candidates(cache, free, p_lo, p_hi, objective) + [final],
+        front = pareto_front(_front_candidates(cache, best[2], free, p_lo, p_hi) + [final],
                              objective)
     return DesignResult(objective, target, tuple(free), dict(bnds),
                         best[1] if best else None, best[2].to_spec() if best else {},
@@ -314,21 +331,16 @@ def _around(axis: np.ndarray, x: float, lo: float, hi: float) -> np.ndarray:
     return np.unique(np.concatenate([np.geomspace(a, b, 5), [x]]))
 
 
-def _front_candidates(cache, free, p_lo, p_hi, objective) -> list[Design]:
-    out = []
-    for got in cache.values():
-        if got is None:
-            continue
-        d, sc = got
-        out.append(d)
-        if "track_pitch" not in free:
-            continue
+def _front_candidates(cache, best_sc, free, p_lo, p_hi) -> list[Design]:
+    """The grid's designs and the optimum's pitch varied at its γ and T_int."""
+    out = [got[0] for got in cache.values() if got is not None]
+    if "track_pitch" in free:
         for f in FRONT_PITCH_FACTORS:
-            pitch = min(max(d.track_pitch * f, p_lo), p_hi)
-            if f == 1.0 or pitch == d.track_pitch:
+            pitch = min(max(best_sc.track_pitch * f, p_lo), p_hi)
+            if pitch == best_sc.track_pitch:
                 continue
             try:
-                out.append(evaluate(sc.replace(track_pitch=pitch), SEARCH_QUADRATURE))
+                out.append(evaluate(best_sc.replace(track_pitch=pitch), SEARCH_QUADRATURE))
             except ScenarioError:
                 continue
     return out
