@@ -60,39 +60,22 @@ class ViewData:
 
 
 # --------------------------------------------------------------------------------------------
-# small helpers around linkacq.analytic (kept tolerant of optional keys)
+# small helpers around linkacq.analytic
 # --------------------------------------------------------------------------------------------
-def effective_detection_radius(sc: Scenario) -> float:
-    """R_d at the scenario's T_int [µrad] (differs from the input only in fixed-E_crit mode)."""
-    return float(analytic.operating_radius(sc))
-
-
-def windows_per_side(sc: Scenario) -> int:
-    """J = max(1, round(T_pass / (2 T_int))) windows on each side of closest approach (LIM)."""
-    t_pass = 2.0 * effective_detection_radius(sc) / sc.scan_speed
-    return max(1, int(round(t_pass / (2.0 * sc.integration_time))))
-
-
 def window_radius_list(sc: Scenario) -> np.ndarray:
     """R_d(n) for the windows of one passage [µrad], n = 1 (touching t_ca) outwards (Eq. 2)."""
-    rd = effective_detection_radius(sc)
-    j = windows_per_side(sc)
-    return np.asarray(_window_radii(rd, sc.waist, sc.scan_speed, sc.integration_time, j), float)
+    return np.asarray(_window_radii(sc.to_json()), float)
 
 
 @lru_cache(maxsize=256)
-def _window_radii(rd, waist, gamma, t_int, j):
-    try:
-        r = analytic.window_radii(rd, waist, gamma, t_int, j)
-    except TypeError:  # keyword form
-        r = analytic.window_radii(detection_radius=rd, waist=waist, scan_speed=gamma,
-                                  integration_time=t_int, n_windows=j)
-    return tuple(float(v) for v in np.atleast_1d(r)[:j])
+def _window_radii(spec_json: str) -> tuple:
+    return tuple(float(r) for r in analytic.scenario_window_radii(Scenario.from_spec(spec_json)))
 
 
 def all_window_radii(sc: Scenario) -> np.ndarray:
     """Radii of all 2J windows of a passage: each R_d(n) twice (both sides of t_ca)."""
-    return np.repeat(window_radius_list(sc), 2)
+    return analytic.paired_window_radii(window_radius_list(sc),
+                                        2 * analytic.scenario_windows_per_side(sc))
 
 
 def _n_tracks(sc: Scenario):
@@ -100,7 +83,7 @@ def _n_tracks(sc: Scenario):
 
 
 def _p(sigma, sc: Scenario, **kw) -> np.ndarray:
-    rd = effective_detection_radius(sc)
+    rd = analytic.operating_radius(sc)
     p = analytic.p_fail(np.asarray(sigma, float), rd, sc.track_pitch, **kw)
     return np.clip(np.asarray(p, float), 0.0, 1.0)
 
@@ -147,7 +130,7 @@ def drift_magnitude(sc: Scenario) -> float:
 
 
 def rms_grid(sc: Scenario) -> np.ndarray:
-    rd = effective_detection_radius(sc)
+    rd = analytic.operating_radius(sc)
     sigma_op, _ = operating_point(sc)
     hi = max(0.8 * rd, 1.3 * sigma_op if math.isfinite(sigma_op) else 0.0)
     return np.linspace(0.01 * rd, hi, N_GRID)
@@ -224,16 +207,16 @@ def fcut_data(sc: Scenario) -> ViewData:
         f, _p(sig_crit, sc, n_tracks=n_auto, drift_per_rev=sc.drift_per_rev))
     radii = all_window_radii(sc)
     # beyond RMS ≈ 2 R_d the window picture no longer holds (Sec. 4.2): the asymptote stops at 3 R_d
-    valid = sig_full <= 3.0 * effective_detection_radius(sc)
+    valid = sig_full <= 3.0 * analytic.operating_radius(sc)
     asym = np.full_like(f, np.nan)
     if valid.any():
-        asym[valid] = window_asymptote(sig_full[valid], radii, sc.track_pitch + sc.drift_per_rev,
-                                       n_auto)
+        asym[valid] = analytic.window_asymptote(sig_full[valid], radii, sc.effective_pitch,
+                                                n_auto)
     vd.curves["uncorrelated windows (approx., σ ≤ 3 R_d)"] = (f, asym)
     x_op = getattr(sc, name)
     vd.points["operating point"] = (x_op, operating_point(sc)[1])
     vd.extra["parameter"] = name
-    method = ("adaptive analytic.p_fail" if radii.size <= EXACT_WINDOWS_MAX else
+    method = ("adaptive analytic.p_fail" if radii.size <= analytic.WINDOW_ASYMPTOTE_EXACT_MAX else
               f"APPROXIMATE: fixed {201}-point Simpson grid in x_t, 48 σ-nodes interpolated in log P, "
               "display accuracy ~1e-3")
     vd.note = (f"Fixed LSD {base.lsd:.4g} µrad/√Hz ({sc.sided}-sided). Analytic: σ integrated up "
@@ -242,44 +225,6 @@ def fcut_data(sc: Scenario) -> ViewData:
                "drawn only up to full-band RMS = 3 R_d (beyond ≈ 2 R_d the window picture no "
                "longer holds, Sec. 4.2).")
     return vd
-
-
-#: Above this many windows the asymptote is evaluated on a fixed offset grid (analytic.p_fail's
-#: adaptive rule grows steeply with the number of distinct radii; M2 has 90 windows).
-EXACT_WINDOWS_MAX = 8
-
-
-def window_asymptote(sigma, radii, pitch_eff, n_tracks=None, n_sigma=48, n_x=201):
-    """Uncorrelated-window asymptote (Eq. 13 inside Eq. 6) of P_fail for each σ [µrad].
-
-    Few windows: :func:`linkacq.analytic.p_fail` (adaptive, ~1e-8). Many windows: the product
-    Π_windows P_tot(x_t; R_d(n)) of :func:`linkacq.analytic.p_miss_given_offset` on a Simpson grid
-    of x_t ∈ [0, D'/2] and n_sigma σ-nodes, interpolated in log P (display accuracy ~1e-3).
-    """
-    sigma = np.asarray(sigma, float)
-    radii = np.asarray(radii, float)
-    if radii.size <= EXACT_WINDOWS_MAX:
-        return np.clip(np.asarray(analytic.p_fail(sigma, radii.max(), pitch_eff, n_tracks=n_tracks,
-                                                  window_radii=radii), float), 0.0, 1.0)
-    r_u, mult = np.unique(np.round(radii, 9), return_counts=True)
-    keep = r_u > 0
-    r_u, mult = r_u[keep], mult[keep]
-    s_nodes = np.linspace(sigma.min(), sigma.max(), n_sigma) if sigma.size > n_sigma else sigma
-    nt = n_tracks or analytic.auto_tracks(s_nodes, r_u.max(), pitch_eff)
-    x = np.linspace(0.0, pitch_eff / 2.0, n_x)
-    w = np.ones(n_x)
-    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
-    w *= (x[1] - x[0]) / 3.0 * 2.0 / pitch_eff
-    log_tot = np.zeros((s_nodes.size, n_x))
-    with np.errstate(divide="ignore"):
-        for r, m in zip(r_u, mult):
-            p = analytic.p_miss_given_offset(x[None, :], r, pitch_eff, s_nodes[:, None], nt)
-            log_tot += m * np.log(np.clip(p, 1e-300, 1.0))
-    p_nodes = np.exp(log_tot) @ w
-    if s_nodes is sigma:
-        return np.clip(p_nodes, 0.0, 1.0)
-    lp = np.interp(sigma, s_nodes, np.log(np.maximum(p_nodes, 1e-300)))
-    return np.clip(np.exp(lp), 0.0, 1.0)
 
 
 def _corner_spectrum(base: Scenario, name: str, fx: float):
@@ -331,9 +276,9 @@ def gamma_data(sc: Scenario) -> ViewData:
     vd = ViewData("gamma", "scan speed γ [µrad/s]", "P_fail", logx=True)
     g = gamma_grid(sc)
     sp = _jitter(sc)
-    rd = effective_detection_radius(sc)
-    f_crit = g / (4.0 * rd)  # Eq. 12
-    t_rev = math.sqrt(math.pi / 2.0) * sc.sigma_uc * 2.0 * math.pi / g  # Eq. 8
+    rd = analytic.operating_radius(sc)
+    f_crit = analytic.critical_frequency(g, rd)
+    t_rev = analytic.revolution_time(sc.sigma_uc, g)
     if sp is None:
         sigma = np.zeros_like(g)
         rho = np.zeros_like(g)
@@ -385,9 +330,9 @@ def spectrum_data(sc: Scenario) -> ViewData:
 # --------------------------------------------------------------------------------------------
 def beam_data(sc: Scenario) -> ViewData:
     w = sc.waist
-    rd = effective_detection_radius(sc)
+    rd = analytic.operating_radius(sc)
     y_int = sc.scan_speed * sc.integration_time
-    j = windows_per_side(sc)
+    j = analytic.scenario_windows_per_side(sc)
     radii = window_radius_list(sc)
     y_span = max((j + 0.5) * y_int, 2.5 * w)
     x = np.linspace(-2.5 * w, 2.5 * w, 121)

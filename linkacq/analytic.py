@@ -36,6 +36,7 @@ __all__ = [
     "MAX_TRACKS",
     "SCALES_UNITS",
     "TRACK_TOL",
+    "WINDOW_ASYMPTOTE_EXACT_MAX",
     "accumulated_energy",
     "auto_tracks",
     "band_limited_sigma",
@@ -51,6 +52,10 @@ __all__ = [
     "max_rolloff",
     "mean_acquisition_time",
     "n_windows_in_passage",
+    "scenario_window_radii",
+    "scenario_windows_per_side",
+    "window_asymptote",
+    "windows_per_side",
     "nyquist_frequency",
     "p_fail",
     "p_miss_given_offset",
@@ -1185,15 +1190,25 @@ def band_limited_sigma(spectrum, f_max):
     return _out(spectrum.rms(f_max))  # Eq. 15
 
 
-def n_windows_in_passage(detection_radius, scan_speed, integration_time):
-    """Number of windows during a passage, ``2 J`` with ``J = max(1, round(T_pass/(2 T_int)))``.
+def windows_per_side(detection_radius, scan_speed, integration_time):
+    """Windows on each side of closest approach, ``J = max(1, round(T_pass/(2 T_int)))``.
 
-    The same J as the LIM of docs/conventions.md (J windows on each side of closest approach);
-    ``round`` is Python's (half to even), exactly as :mod:`linkacq.montecarlo` computes it,
-    so both always agree.  M1 (T_pass = 4 s): 4 windows at T_int = 1 s, 2 at 2 s.
+    The one definition of J (docs/conventions.md, LIM: windows aligned to the closest-approach
+    instant, J on each side), used by the analytic model, the Monte Carlo engine, the rare-event
+    estimator, the reference simulator, the cost model and the dashboard.  ``round`` is
+    Python's (half to even).  Pass the operating radius R_d(1) at T_int
+    (:func:`scenario_windows_per_side` does so for a scenario).  M1 (T_pass = 4 s): J = 2 at
+    T_int = 1 s, 1 at 2 s.  Returns ``math.inf`` where T_pass/T_int overflows a float.
     """
     ratio = float(passage_time(detection_radius, scan_speed)) / (2.0 * float(integration_time))
-    return 2 * max(1, int(round(ratio)))
+    if not ratio < 1e300:  # no window count a caller could allocate; cost.py reports it
+        return math.inf
+    return max(1, int(round(ratio)))
+
+
+def n_windows_in_passage(detection_radius, scan_speed, integration_time):
+    """Number of windows during a passage, ``2 J`` (:func:`windows_per_side`)."""
+    return 2 * windows_per_side(detection_radius, scan_speed, integration_time)
 
 
 def window_product_p_fail(sigma, detection_radius, pitch, scan_speed, integration_time,
@@ -1242,6 +1257,47 @@ def window_product_p_fail(sigma, detection_radius, pitch, scan_speed, integratio
     radii = paired_window_radii(one_side, n_windows)
     return p_fail(sigma, detection_radius, pitch, n_tracks=n_tracks, drift_per_rev=drift_per_rev,
                   window_radii=radii)
+
+
+#: Above this many windows :func:`window_asymptote` evaluates the product on a fixed offset
+#: grid (:func:`p_fail`'s adaptive rule grows steeply with the number of distinct radii; M2
+#: has 90 windows).
+WINDOW_ASYMPTOTE_EXACT_MAX = 8
+
+
+def window_asymptote(sigma, radii, pitch_eff, n_tracks=None, n_sigma=48, n_x=201):
+    """Uncorrelated-window asymptote (Eq. 13 inside Eq. 6) of P_fail for each σ [µrad], fast.
+
+    ``radii``: the R_d(n) of all windows of a passage [µrad] (:func:`paired_window_radii`);
+    ``pitch_eff``: D_t' [µrad] (Eq. 7).  Up to :data:`WINDOW_ASYMPTOTE_EXACT_MAX` windows:
+    :func:`p_fail` (adaptive, ~1e-8).  More windows: the product Π_windows P_tot(x_t; R_d(n))
+    of :func:`p_miss_given_offset` on a Simpson grid of ``n_x`` offsets x_t ∈ [0, D'/2] and
+    ``n_sigma`` σ-nodes, interpolated in log P (display accuracy ~1e-3; the dashboard's curve).
+    """
+    sigma = np.asarray(sigma, float)
+    radii = np.asarray(radii, float)
+    if radii.size <= WINDOW_ASYMPTOTE_EXACT_MAX:
+        return np.clip(np.asarray(p_fail(sigma, radii.max(), pitch_eff, n_tracks=n_tracks,
+                                         window_radii=radii), float), 0.0, 1.0)
+    r_u, mult = np.unique(np.round(radii, 9), return_counts=True)
+    keep = r_u > 0
+    r_u, mult = r_u[keep], mult[keep]
+    s_nodes = np.linspace(sigma.min(), sigma.max(), n_sigma) if sigma.size > n_sigma else sigma
+    nt = n_tracks or auto_tracks(s_nodes, r_u.max(), pitch_eff)
+    x = np.linspace(0.0, pitch_eff / 2.0, n_x)
+    w = np.ones(n_x)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    w *= (x[1] - x[0]) / 3.0 * 2.0 / pitch_eff
+    log_tot = np.zeros((s_nodes.size, n_x))
+    with np.errstate(divide="ignore"):
+        for r, m in zip(r_u, mult):
+            p = p_miss_given_offset(x[None, :], r, pitch_eff, s_nodes[:, None], nt)  # Eq. 4-5
+            log_tot += m * np.log(np.clip(p, 1e-300, 1.0))  # Eq. 13: product over windows
+    p_nodes = np.exp(log_tot) @ w  # Eq. 6: mean over the offset
+    if s_nodes is sigma:
+        return np.clip(p_nodes, 0.0, 1.0)
+    lp = np.interp(sigma, s_nodes, np.log(np.maximum(p_nodes, 1e-300)))
+    return np.clip(np.exp(lp), 0.0, 1.0)
 
 
 def f_min(lsd, target_rms, dof=1, sided="two"):
@@ -1310,6 +1366,24 @@ def scenario_e_crit(scenario) -> float:
     """E_crit [peak intensity × s] of a scenario (set by R_d at its reference time)."""
     return critical_energy(scenario.detection_radius, scenario.waist, scenario.scan_speed,
                            scenario.reference_time)
+
+
+def scenario_windows_per_side(scenario) -> int:
+    """J of a scenario (:func:`windows_per_side` at the operating radius R_d(1) at T_int)."""
+    return windows_per_side(operating_radius(scenario), scenario.scan_speed,
+                            scenario.integration_time)
+
+
+def scenario_window_radii(scenario, n_per_side=None):
+    """R_d(1), …, R_d(n) [µrad] of a scenario's windows after closest approach (Eq. 2).
+
+    With the scenario's E_crit (:func:`scenario_e_crit`, so fixed-E_crit mode included);
+    ``n_per_side`` defaults to J (:func:`scenario_windows_per_side`).  0.0 for windows that
+    cannot detect.  :func:`paired_window_radii` lays them out on both sides.
+    """
+    n = scenario_windows_per_side(scenario) if n_per_side is None else n_per_side
+    return window_radii(scenario.detection_radius, scenario.waist, scenario.scan_speed,
+                        scenario.integration_time, n, e_crit=scenario_e_crit(scenario))
 
 
 def scenario_p_fail(scenario, sigma, n_windows=1):
@@ -1429,10 +1503,8 @@ def scales(scenario) -> dict:
     gamma = sc.scan_speed
     t_rev = float(revolution_time(sc.sigma_uc, gamma))
     f_crit = float(critical_frequency(gamma, rd))
-    n_w = n_windows_in_passage(rd, gamma, sc.integration_time)
-    e_crit = scenario_e_crit(sc)
-    radii = window_radii(sc.detection_radius, sc.waist, gamma, sc.integration_time,
-                         max(2, n_w // 2), e_crit=e_crit)
+    n_w = 2 * scenario_windows_per_side(sc)
+    radii = scenario_window_radii(sc, max(2, n_w // 2))
     d_eff = sc.effective_pitch
     n_tracks = sc.analytic_tracks or None
 

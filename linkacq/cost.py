@@ -270,8 +270,7 @@ def _scenario_windows(sc: Scenario) -> tuple[float, float]:
     rd = float(analytic.operating_radius(sc))
     if not rd > 0:
         return 2.0, rd
-    ratio = 2.0 * rd / sc.scan_speed / (2.0 * sc.integration_time)
-    return 2.0 * max(1.0, round(ratio)) if ratio < 1e300 else math.inf, rd
+    return 2.0 * analytic.windows_per_side(rd, sc.scan_speed, sc.integration_time), rd
 
 
 def window_radii_estimate(n_one_side: float) -> Estimate:
@@ -369,11 +368,9 @@ _FLOPS_PER_UNIT = 3.0 * 300.0
 
 
 def _windows_per_side(sc: Scenario) -> float:
-    from . import detection
+    from . import analytic
 
-    thr = detection.detection_thresholds(sc)
-    ratio = (2.0 * thr.detection_radius / sc.scan_speed) / (2.0 * sc.integration_time)
-    return max(1.0, round(ratio)) if ratio < 1e300 else math.inf
+    return float(analytic.scenario_windows_per_side(sc))
 
 
 def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> Estimate:

@@ -81,20 +81,14 @@ class Thresholds:
 
 
 def detection_thresholds(scenario) -> Thresholds:
-    """E_crit and R_d at T_int for a scenario (fixed_rd or fixed_ecrit mode, Eq. 1–2)."""
+    """E_crit and R_d at T_int for a scenario (fixed_rd or fixed_ecrit mode, Eq. 1–2): those of
+    :func:`linkacq.analytic.scenario_e_crit` and :func:`linkacq.analytic.operating_radius`."""
     from . import analytic
 
-    w, gamma, t_int = scenario.waist, scenario.scan_speed, scenario.integration_time
-    rd = scenario.detection_radius
-    if scenario.detection_mode == "fixed_ecrit":
-        t_ref = scenario.reference_time
-        e_crit = float(analytic.critical_energy(rd, w, gamma, t_ref))
-        rd_eff = float(analytic.detection_radius_at_fixed_energy(rd, w, gamma, t_ref, t_int))
-    else:
-        e_crit = float(analytic.critical_energy(rd, w, gamma, t_int))
-        rd_eff = float(rd)
-    return Thresholds(e_crit=e_crit, detection_radius=rd_eff, waist=float(w),
-                      scan_speed=float(gamma), integration_time=float(t_int))
+    return Thresholds(e_crit=float(analytic.scenario_e_crit(scenario)),
+                      detection_radius=float(analytic.operating_radius(scenario)),
+                      waist=float(scenario.waist), scan_speed=float(scenario.scan_speed),
+                      integration_time=float(scenario.integration_time))
 
 
 def gaussian_intensity(d2, waist: float):

@@ -68,7 +68,7 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import threadpoolctl
 
-from . import detection
+from . import analytic, detection
 from .scan import Spiral, arc_length, theta_at_arc_length
 
 __all__ = [
@@ -544,7 +544,7 @@ def _build_plan(sc) -> _Plan:
     model, dof = sc.model, int(sc.dof)
     gamma, t_int = sc.scan_speed, sc.integration_time
 
-    lim_side = max(1, int(round((2.0 * thr.detection_radius / gamma) / (2.0 * t_int))))
+    lim_side = analytic.windows_per_side(thr.detection_radius, gamma, t_int)
     lim_radii = thr.window_radius(detection.lim_window_orders(lim_side))
     if model == "hsm":
         reach = thr.detection_radius

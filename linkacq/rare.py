@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import detection, montecarlo, noise
+from . import analytic, detection, montecarlo, noise
 from .scan import Spiral
 
 __all__ = ["DRAWS_PER_ANGLE", "RareBlock", "RareResult", "conditional_lim", "check_supported",
@@ -204,7 +204,7 @@ def passage_layout(sc) -> _Layout:
     spiral = Spiral.from_scenario(sc)
     thr = detection.detection_thresholds(sc)
     gamma, t_int = float(sc.scan_speed), float(sc.integration_time)
-    j_side = max(1, int(round((2.0 * thr.detection_radius / gamma) / (2.0 * t_int))))
+    j_side = analytic.windows_per_side(thr.detection_radius, gamma, t_int)
     radii = np.asarray(thr.window_radius(detection.lim_window_orders(j_side)), float)
     spectrum = sc.spectrum()
     if spectrum is not None and float(spectrum.rms()) == 0.0:

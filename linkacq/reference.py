@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from . import detection
+from . import analytic, detection
 from .montecarlo import (BLOCK_TRIALS, HIST_BINS, RAW_TIMES_MAX_TRIALS, BlockCounts, MCResult,
                          _check_run_args, _scenario_of)
 
@@ -86,7 +86,7 @@ class ReferenceSimulator:
             if sc.model == "nlpm":  # whole number of fine steps per window
                 dt = t_int / math.ceil(t_int / dt)
         self.dt = float(dt)
-        self.n_side = max(1, int(round((2 * self.thr.detection_radius / self.gamma) / (2 * t_int))))
+        self.n_side = analytic.windows_per_side(self.thr.detection_radius, self.gamma, t_int)
         self.lim_radii = self.thr.window_radius(detection.lim_window_orders(self.n_side))
         n = int(self.t_end / self.dt) + 2
         if n > MAX_SAMPLES:

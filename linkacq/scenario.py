@@ -458,9 +458,7 @@ class Scenario(param.Parameterized):
         if self.detection_mode == "fixed_ecrit":
             from . import analytic  # local import: analytic imports nothing from here at import time
 
-            rd = analytic.detection_radius_at_fixed_energy(
-                self.detection_radius, self.waist, self.scan_speed, self.reference_time,
-                self.integration_time)
+            rd = analytic.operating_radius(self)
             if not rd > 0:
                 raise ScenarioError(
                     f"integration_time (T_int) = {_fmt(self.integration_time)} s is too short at "

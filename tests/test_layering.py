@@ -5,6 +5,8 @@ import pathlib
 import subprocess
 import sys
 
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 UI = {"panel", "holoviews", "bokeh"}
 
@@ -44,3 +46,81 @@ def test_importing_every_core_module_loads_no_ui_library():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                          check=True)
     assert out.stdout.strip() == "", f"UI modules loaded by linkacq: {out.stdout.strip()}"
+
+
+# --- app/ derives no physics (issue 13 part 6) -----------------------------------------------
+#: The derived quantities linkacq defines once; app/ calls these, never its own copy.
+SHARED = {"windows_per_side", "n_windows_in_passage", "scenario_windows_per_side",
+          "window_radii", "scenario_window_radii", "paired_window_radii", "window_asymptote",
+          "operating_radius", "detection_radius_at_fixed_energy", "critical_energy",
+          "critical_frequency", "revolution_time", "passage_time", "effective_pitch",
+          "arc_length", "theta_at_arc_length", "beam_position"}
+#: Lower-level formulas app/ has no business calling: it takes the scenario-level quantity.
+LOW_LEVEL = {"critical_energy", "detection_radius_at_fixed_energy", "window_detection_radius",
+             "accumulated_energy"}
+
+
+def _names(node):
+    return {n.attr if isinstance(n, ast.Attribute) else n.id
+            for n in ast.walk(node) if isinstance(n, (ast.Attribute, ast.Name))}
+
+
+def rederivations(source: str) -> list[str]:
+    """Places in ``source`` that define or re-derive a quantity :data:`SHARED` names."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        line = getattr(node, "lineno", 0)
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name in SHARED:
+            found.append(f"line {line}: defines {node.name}()")
+        elif isinstance(node, ast.Call):
+            names = _names(node.func)
+            args = set().union(*(_names(a) for a in node.args)) if node.args else set()
+            if names & {"asinh", "arcsinh"}:
+                found.append(f"line {line}: spiral arc length (asinh) re-derived")
+            elif names & {"round", "floor", "ceil"} and "integration_time" in args:
+                found.append(f"line {line}: windows per passage J re-derived")
+            elif names & LOW_LEVEL:
+                found.append(f"line {line}: calls {sorted(names & LOW_LEVEL)[0]} (use the "
+                             "scenario-level quantity)")
+        elif isinstance(node, ast.BinOp):
+            names = _names(node)
+            if {"pi", "sigma_uc"} <= names:
+                found.append(f"line {line}: T_rev / γ_min re-derived (π with σ_uc)")
+            elif {"track_pitch", "drift_per_rev"} <= names and isinstance(node.op, ast.Add):
+                found.append(f"line {line}: effective pitch re-derived (use effective_pitch)")
+            elif (isinstance(node.op, ast.Div) and isinstance(node.right, ast.BinOp)
+                  and isinstance(node.right.left, ast.Constant) and node.right.left.value == 4
+                  and isinstance(node.right.op, ast.Mult)):
+                found.append(f"line {line}: f_crit = γ/(4 R_d) re-derived")
+    return found
+
+
+def test_app_derives_no_physics():
+    offenders = [f"{p.relative_to(ROOT)} {hit}" for p in sorted((ROOT / "app").rglob("*.py"))
+                 for hit in rederivations(p.read_text(encoding="utf-8"))]
+    assert not offenders, "\n".join(offenders)
+
+
+@pytest.mark.parametrize("snippet", [
+    # what app/curves.py and app/geometry.py held at 426f18c
+    "j = max(1, int(round(t_pass / (2.0 * sc.integration_time))))",
+    "f_crit = g / (4.0 * rd)",
+    "t_rev = math.sqrt(math.pi / 2.0) * sc.sigma_uc * 2.0 * math.pi / g",
+    "s_tab = 0.5 * a * (th * np.sqrt(1.0 + th * th) + np.arcsinh(th))",
+    "x = window_asymptote(s, radii, sc.track_pitch + sc.drift_per_rev)",
+    "def windows_per_side(sc):\n    return 1",
+    "r = analytic.detection_radius_at_fixed_energy(rd, w, g, 1.0, 2.0)",
+])
+def test_the_rederivation_check_catches_the_old_copies(snippet):
+    assert rederivations(snippet)
+
+
+def test_app_views_call_the_shared_definitions():
+    """The views that show J, R_d(n), f_crit and T_rev import them from linkacq."""
+    used = {p.name: _names(ast.parse(p.read_text(encoding="utf-8")))
+            for p in (ROOT / "app").glob("*.py")}
+    assert {"scenario_windows_per_side", "scenario_window_radii", "operating_radius",
+            "critical_frequency", "revolution_time", "window_asymptote",
+            "effective_pitch"} <= used["curves.py"]
+    assert {"scenario_windows_per_side", "operating_radius", "Spiral",
+            "beam_position"} <= used["geometry.py"]
