@@ -187,7 +187,7 @@ def _big(x: float) -> float:
 # --- analytic P_fail (Eq. 6 with 2N tracks and several windows) ------------------------------
 def _edge_count(distinct_radii: Sequence[float] | None, n_distinct: float, pitch: float,
                 n_tracks: int) -> float:
-    """Number of σ→0 edges |R − kD| inside (0, D/2) (analytic._feature_points): exact for few
+    """Number of σ→0 edges |R − kD| inside (0, D/2) (analytic.pfail._feature_points): exact for few
     radii, else the bound 2 per distinct radius (at most one k puts kD − R, one kD + R there)."""
     if distinct_radii is not None and len(distinct_radii) * n_tracks <= 200_000:
         import numpy as np
@@ -242,10 +242,10 @@ def p_fail_estimate(n_sigma: float, n_windows: float, n_distinct: float, n_track
     """Cost of :func:`linkacq.analytic.p_fail` for ``n_sigma`` σ values, ``n_windows`` window
     radii (``n_distinct`` of them distinct), ``2N = n_tracks`` tracks.
 
-    Offset nodes per σ (``analytic._offset_nodes``): F feature points (the ends, the edges
+    Offset nodes per σ (``analytic.pfail._offset_nodes``): F feature points (the ends, the edges
     and at most one vertex per piece: F <= 2(2 + E) − 1) give 7F − 6 points and
     M = GL_ORDER·(7F − 7) nodes.  Work: one pair of erfc per (distinct radius, track, σ, node)
-    (``analytic._integrand``) plus the (windows × tracks) feature scan per piece.  Memory: ~10
+    (``analytic.pfail._integrand``) plus the (windows × tracks) feature scan per piece.  Memory: ~10
     arrays of σ × nodes alive at once, 6 of windows × tracks, 4 of the radii.
     """
     from . import analytic

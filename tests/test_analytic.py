@@ -13,6 +13,7 @@ from scipy import integrate, special
 import seed_equations as seed_eq
 from linkacq import analytic as A
 from linkacq import spectra
+from linkacq.analytic import tracks
 from linkacq.scenario import preset
 
 RD = 135.0
@@ -533,11 +534,11 @@ def test_poisson_bound_is_a_bound():
     # within the bound of the brute-force product
     d = 203.0
     for s in (200.0, 250.0, 300.0):
-        b = A._poisson_bound(s, RD, d)
+        b = tracks._poisson_bound(s, RD, d)
         assert 1e-12 < b < 3e-3  # where the bound is not negligible
         half = math.ceil((RD + 9 * s) / d) + 1
         brute = A.p_fail(s, RD, d, n_tracks=2 * half)
-        far = float(A._far_p_fail(np.array([s]), np.array([RD]), d)[0])
+        far = float(tracks._far_p_fail(np.array([s]), np.array([RD]), d)[0])
         assert abs(far / brute - 1) <= math.expm1(b) + 1e-12
 
 

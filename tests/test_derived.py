@@ -43,7 +43,7 @@ ECRIT = {
 @pytest.mark.parametrize("name", sorted(ECRIT))
 def test_every_user_takes_the_operating_radius_and_its_j(name):
     sc = Scenario(**ECRIT[name])
-    rd_eff = _rd_at_fixed_energy(135.0, sc.waist, 67.5, sc.reference_time, 1.0 * sc.integration_time)
+    rd_eff = _rd_at_fixed_energy(135.0, sc.waist, 67.5, sc.reference_time, sc.integration_time)
     assert analytic.operating_radius(sc) == pytest.approx(rd_eff, rel=1e-12)
     assert detection.detection_thresholds(sc).detection_radius == analytic.operating_radius(sc)
     j = max(1, round((2.0 * rd_eff / 67.5) / (2.0 * sc.integration_time)))

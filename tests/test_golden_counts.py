@@ -24,7 +24,8 @@ FIXTURE = json.loads((ROOT / "tests" / "data" / "golden_counts.json").read_text(
 
 
 def _recorder():
-    spec = importlib.util.spec_from_file_location("golden_counts", ROOT / "scripts" / "golden_counts.py")
+    path = ROOT / "scripts" / "golden_counts.py"
+    spec = importlib.util.spec_from_file_location("golden_counts", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module

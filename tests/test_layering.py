@@ -124,3 +124,32 @@ def test_app_views_call_the_shared_definitions():
             "effective_pitch"} <= used["curves.py"]
     assert {"scenario_windows_per_side", "operating_radius", "Spiral",
             "beam_position"} <= used["geometry.py"]
+
+
+# --- linkacq.analytic split along responsibilities (issue 13 part 7) --------------------------
+#: The public names of linkacq/analytic.py before the split (426f18c), plus those added since.
+ANALYTIC_NAMES = """EXPLICIT_MAX_TRACKS GL_ORDER GRADING MAX_TRACKS SCALES_UNITS TRACK_TOL
+UNDEFINED_NOTES UNIFORM_SPLITS accumulated_energy auto_tracks band_limited_sigma
+correlated_track_p_fail critical_energy critical_frequency detection_radius_at_fixed_energy
+drift_per_rev_from_velocity effective_pitch f_min far_field_limit gamma_min max_rolloff
+mean_acquisition_time n_windows_in_passage nyquist_frequency operating_radius p_fail
+p_miss_given_offset paired_window_radii passage_time revolution_time scales scenario_e_crit
+scenario_p_fail tolerable_drift tolerable_pitch tolerable_sigma track_correlation
+track_miss_probability track_sum undefined_note velocity_from_drift_per_rev verdict
+window_detection_radius window_product_p_fail window_radii window_radii_for_passage
+windows_per_side scenario_windows_per_side scenario_window_radii window_asymptote
+WINDOW_ASYMPTOTE_EXACT_MAX gamma_at_correlation_width""".split()
+
+
+def test_linkacq_analytic_keeps_every_public_name():
+    from linkacq import analytic
+
+    missing = [n for n in ANALYTIC_NAMES if not hasattr(analytic, n)]
+    assert not missing, missing
+    assert set(ANALYTIC_NAMES) <= set(analytic.__all__)
+
+
+def test_analytic_modules_stay_small():
+    sizes = {p.name: len(p.read_text(encoding="utf-8").splitlines())
+             for p in (ROOT / "linkacq" / "analytic").glob("*.py")}
+    assert len(sizes) >= 8 and max(sizes.values()) <= 600, sizes
