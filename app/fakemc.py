@@ -40,7 +40,7 @@ def run(scenario, trials, seed, *, executor="serial", workers=None, progress=Non
 
     p = float(analytic.scales(scenario)["p_fail"])
     p = min(max(p if math.isfinite(p) else 0.0, 0.0), 1.0)
-    p_out = math.exp(-0.5 * (scenario.r_max / scenario.sigma_uc) ** 2)
+    p_out = scenario.p_outside_scan
     delay = float(os.environ.get("LINKACQ_FAKE_BLOCK_S", "0.02")) if block_s is None else block_s
     done = failures = outside = 0
     cancelled = False

@@ -256,7 +256,7 @@ def acquisition_time(sc) -> AcquisitionTime:
     t_hi = quantile(min(0.999, p_acq)) if p_acq > 0 else T
     grid = np.linspace(0.0, t_hi or T, CDF_POINTS)
     cdf_grid = np.concatenate([[0.0], cdf])[np.searchsorted(times, grid, side="right")]
-    d_eff = sc.track_pitch + sc.drift_per_rev
+    d_eff = sc.effective_pitch  # Eq. 7
     return AcquisitionTime(
         policy=sc.rescan_policy, reset_time_s=float(sc.reset_time), max_scans=int(sc.max_scans),
         scan_duration_s=float(T), p_inside=p_in,

@@ -196,6 +196,7 @@ class _Layout:
     t_end: float
     sigma_uc: float
     r_max: float
+    p_outside: float  # P(R > R_max)
 
 
 def passage_layout(sc) -> _Layout:
@@ -212,7 +213,8 @@ def passage_layout(sc) -> _Layout:
     n_tracks = int(math.floor(spiral.theta_end / (2.0 * math.pi))) + 1
     return _Layout(spiral=spiral, spectrum=spectrum, t_int=t_int, j_side=j_side, radii=radii,
                    offsets=np.arange(-j_side, j_side) * t_int, n_tracks=n_tracks,
-                   t_end=float(spiral.t_end), sigma_uc=float(sc.sigma_uc), r_max=float(sc.r_max))
+                   t_end=float(spiral.t_end), sigma_uc=float(sc.sigma_uc), r_max=float(sc.r_max),
+                   p_outside=sc.p_outside_scan)
 
 
 def _survival(lay: _Layout, r):
@@ -293,7 +295,7 @@ def _conditional_fail(lay: _Layout, rho: np.ndarray, means: np.ndarray, win_ok: 
     s_prev = _survival(lay, prev)
     s_lo = _survival(lay, lo)
     gaps = np.where(lo > prev, s_prev - s_lo, 0.0).sum(axis=1)
-    s_max = math.exp(-0.5 * (lay.r_max / lay.sigma_uc) ** 2)
+    s_max = lay.p_outside
     tail = _survival(lay, np.maximum(reach[:, -1], 0.0)) - s_max  # beyond the last coverage
     return np.maximum(gaps + np.maximum(tail, 0.0), 0.0) / (1.0 - s_max)
 
@@ -395,7 +397,7 @@ def conditional_lim(scenario, trials: int, seed: int = 0, *, executor=None, work
     spec = sc.to_spec()
     result = RareResult(trials=0, seed=seed, scenario=spec, requested_trials=trials,
                         draws_per_angle=int(draws_per_angle),
-                        p_outside=math.exp(-0.5 * (lay.r_max / lay.sigma_uc) ** 2))
+                        p_outside=lay.p_outside)
     n_blocks = -(-trials // montecarlo.BLOCK_TRIALS)
     if executor is None:
         executor = "process"

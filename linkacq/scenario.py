@@ -364,6 +364,12 @@ class Scenario(param.Parameterized):
         return self.sigma_uc * math.sqrt(-2.0 * math.log(1.0 - SCAN_COVERAGE))
 
     @property
+    def p_outside_scan(self) -> float:
+        """P(R > R_max) = exp(−R_max²/2σ_uc²): the share of targets (2-D Gaussian, σ_uc per axis,
+        R Rayleigh-distributed) outside the scan."""
+        return math.exp(-0.5 * (self.r_max / self.sigma_uc) ** 2)
+
+    @property
     def drift_reference_radius(self) -> float:
         """R0 [µrad] at which drift_per_rev is defined."""
         return self.drift_radius if self.drift_radius is not None else self.r_max

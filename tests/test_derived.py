@@ -104,3 +104,11 @@ def test_geometry_view_draws_the_exact_spiral():
         th = th - (s - 67.5 * t) / (a * np.sqrt(1 + th * th))
     assert np.allclose(x, a * th * np.cos(th), atol=1e-6)
     assert np.allclose(y, a * th * np.sin(th), atol=1e-6)
+
+
+def test_share_outside_the_scan():
+    # the default R_max = σ_uc sqrt(2 ln 1e6) holds 1 − 1e-6 of the Rayleigh-distributed R
+    assert preset("M1").p_outside_scan == pytest.approx(1e-6, rel=1e-9)
+    sc = Scenario(scan_radius=1500.0, model="lim", dof=1, psd_shape="blwgn", lsd=50.0)
+    assert sc.p_outside_scan == pytest.approx(math.exp(-0.5 * (1500.0 / 872.0) ** 2), rel=1e-15)
+    assert rare.passage_layout(sc).p_outside == sc.p_outside_scan

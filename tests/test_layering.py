@@ -79,6 +79,8 @@ def rederivations(source: str) -> list[str]:
                 found.append(f"line {line}: spiral arc length (asinh) re-derived")
             elif names & {"round", "floor", "ceil"} and "integration_time" in args:
                 found.append(f"line {line}: windows per passage J re-derived")
+            elif names & {"exp"} and {"r_max", "sigma_uc"} <= args:
+                found.append(f"line {line}: P(R > R_max) re-derived (use p_outside_scan)")
             elif names & LOW_LEVEL:
                 found.append(f"line {line}: calls {sorted(names & LOW_LEVEL)[0]} (use the "
                              "scenario-level quantity)")
@@ -102,7 +104,7 @@ def test_app_derives_no_physics():
 
 
 @pytest.mark.parametrize("snippet", [
-    # what app/curves.py and app/geometry.py held at 426f18c
+    # what app/curves.py, app/geometry.py and app/fakemc.py held at 426f18c
     "j = max(1, int(round(t_pass / (2.0 * sc.integration_time))))",
     "f_crit = g / (4.0 * rd)",
     "t_rev = math.sqrt(math.pi / 2.0) * sc.sigma_uc * 2.0 * math.pi / g",
@@ -110,6 +112,7 @@ def test_app_derives_no_physics():
     "x = window_asymptote(s, radii, sc.track_pitch + sc.drift_per_rev)",
     "def windows_per_side(sc):\n    return 1",
     "r = analytic.detection_radius_at_fixed_energy(rd, w, g, 1.0, 2.0)",
+    "p_out = math.exp(-0.5 * (scenario.r_max / scenario.sigma_uc) ** 2)",
 ])
 def test_the_rederivation_check_catches_the_old_copies(snippet):
     assert rederivations(snippet)

@@ -207,7 +207,7 @@ def exact_lim(sc: Scenario, mc: MCRunner) -> float:
 
     t0 = time.perf_counter()
     kw = {}
-    n_w = analytic.n_windows_in_passage(sc.detection_radius, sc.scan_speed, sc.integration_time)
+    n_w = 2 * analytic.scenario_windows_per_side(sc)  # at the operating R_d (fixed E_crit too)
     if n_w > _EXACT_FAST_WINDOWS:
         kw = dict(nodes=6, abseps=1e-5)
     store_key = f"exact-lim|{json.dumps(sc.to_spec(), sort_keys=True)}|{json.dumps(kw, sort_keys=True)}"
@@ -220,9 +220,10 @@ def exact_lim(sc: Scenario, mc: MCRunner) -> float:
     if stored is not None:  # deterministic: reused as it is
         return float(stored["p"])
     try:
-        p = float(correlated.lim_p_fail(sc.spectrum(), sc.detection_radius, sc.track_pitch,
-                                        sc.waist, sc.scan_speed, sc.integration_time,
-                                        **kw))
+        p = float(correlated.lim_p_fail(sc.spectrum(), analytic.operating_radius(sc),
+                                        sc.track_pitch, sc.waist, sc.scan_speed,
+                                        sc.integration_time,
+                                        e_crit=analytic.scenario_e_crit(sc), **kw))
     except Exception as exc:  # reported like a broken MC point, never hidden
         mc.errors.append(f"exact LIM {json.dumps(sc.to_spec(), sort_keys=True)}: "
                          f"{type(exc).__name__}: {exc}")
