@@ -391,8 +391,7 @@ def time_data(sc: Scenario) -> ViewData:
     t = a.cdf_t
     vd.curves[TIME_CURVE] = (t, a.cdf)
     vd.curves[TIME_OTHER] = (t, np.interp(t, b.cdf_t, b.cdf, right=float(b.cdf[-1])))
-    vd.curves[TIME_IDEAL] = (t, -np.expm1(-t / a.ideal_mean_s) if a.ideal_mean_s > 0
-                             else np.full_like(t, np.nan))
+    vd.curves[TIME_IDEAL] = (t, a.ideal_cdf(t))
     vd.vlines = {"mean": _finite_or_nan(a.mean_s), "median": _finite_or_nan(a.median_s),
                  "95 %": _finite_or_nan(a.p95_s)}
     vd.extra["summary"] = a.to_dict() | {"cdf": None}

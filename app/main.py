@@ -351,6 +351,12 @@ class Dashboard(pn.viewable.Viewer):
         self.copy_link = pn.widgets.Button(label=COPY_LABEL, css_classes=["copy-link"],
                                            color="primary")
         self.copy_link.js_on_click(args={"btn": self.copy_link}, code=COPY_JS)
+        # the design view's optimum, applied to the fields (then computed and simulated as any
+        # scenario); enabled while the design view shows an optimum
+        self.apply_design = pn.widgets.Button(label="Apply the optimum to the fields",
+                                              css_classes=["apply-design"], disabled=True,
+                                              visible=False)
+        self.apply_design.on_click(self._on_apply_design)
         self._build_views()
         sched = sched or scheduler.get_scheduler()
         self.mc_unavailable = scheduler.mc_available(sched.run_path)
@@ -418,7 +424,10 @@ class Dashboard(pn.viewable.Viewer):
                              streams=[self._redraw["beam"]])
         acq = hv.DynamicMap(lambda: plots.time_overlay(shown["time"]),
                             streams=[self._redraw["time"]])
-        self._dmaps.update(geometry=[geo], spectrum=[psd, acf], beam=[beam], time=[acq])
+        des = hv.DynamicMap(lambda: plots.design_overlay(shown["design"]),
+                            streams=[self._redraw["design"]])
+        self._dmaps.update(geometry=[geo], spectrum=[psd, acf], beam=[beam], time=[acq],
+                           design=[des])
         panes["geometry"] = pn.pane.HoloViews(geo, sizing_mode="stretch_width", min_height=500,
                                               css_classes=["plot-geometry"])
         panes["spectrum"] = pn.Row(pn.pane.HoloViews(psd, sizing_mode="stretch_width"),
@@ -428,6 +437,8 @@ class Dashboard(pn.viewable.Viewer):
                                           css_classes=["plot-beam"])
         panes["time"] = pn.pane.HoloViews(acq, sizing_mode="stretch_width", min_height=440,
                                           css_classes=["plot-time"])
+        panes["design"] = pn.pane.HoloViews(des, sizing_mode="stretch_width", min_height=440,
+                                            css_classes=["plot-design"])
         self._panes = {v: [panes[v]] for v in curves.VIEWS}
         self._panes["spectrum"] = list(panes["spectrum"].objects)
         self.tabs = pn.Tabs(*[(curves.VIEW_TITLES[v], panes[v]) for v in curves.VIEWS],
@@ -479,6 +490,7 @@ class Dashboard(pn.viewable.Viewer):
             pn.pane.Markdown("## linkacq — acquisition failure probability of a scanned optical "
                              "link", margin=(0, 10)),
             self.notice, self.input_error, self.tabs, self.view_note,
+            self.apply_design,
             pn.Row(self.copy_link, self.csv_download, self.json_download,
                    pn.pane.Markdown("PNG: the save tool of each plot.", margin=(12, 10))),
             pn.pane.Markdown("### Key numbers", margin=(0, 10)), self.card,
@@ -538,6 +550,16 @@ class Dashboard(pn.viewable.Viewer):
             self.input_error.visible = True
             return
         self._apply({"psd_shape": "table", "psd_table": table})
+
+    def _on_apply_design(self, _event=None):
+        vd = self._data.get("design")
+        opt = vd.extra.get("optimum") if vd is not None else None
+        if not opt:
+            return
+        changes = {k: v for k, v in opt.items()
+                   if v is not None and v != getattr(self.scenario, k)}
+        if changes:
+            self._apply(changes)
 
     def _on_seed(self, ev):
         self.seed = int(ev.new)
@@ -638,6 +660,10 @@ class Dashboard(pn.viewable.Viewer):
             self._scales, self._mc_pts = r["scales"], r["mc_points"]
             self._show(view, r["vd"])
             self.view_note.object = safe.text(r["vd"].note)
+        has_optimum = bool(self._data.get("design") is not None
+                           and self._data["design"].extra.get("optimum"))
+        self.apply_design.visible = view == "design"
+        self.apply_design.disabled = not (view == "design" and has_optimum)
         if not (self._served and defer):
             self._after_refresh()
         elif not self._after_pending:

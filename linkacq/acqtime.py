@@ -85,6 +85,14 @@ class AcquisitionTime:
     cdf_t: np.ndarray
     cdf: np.ndarray
 
+    def ideal_cdf(self, t) -> np.ndarray:
+        """P(reached by t) without misses or track spread: r² ~ 2σ_uc² Exp(1) and
+        t = π r²/(γ D_t'), so 1 − exp(−t/ideal_mean) (the limit the tests check)."""
+        t = np.asarray(t, dtype=float)
+        if not self.ideal_mean_s > 0:
+            return np.full(t.shape, np.nan)
+        return -np.expm1(-t / self.ideal_mean_s)
+
     def to_dict(self) -> dict:
         def fin(v):
             return None if v is None or not math.isfinite(v) else float(v)

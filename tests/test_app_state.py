@@ -450,3 +450,29 @@ def test_card_answer_follows_the_model_and_the_best_estimate(dash):
         assert "P_fail, LIM (linear integration), 2 dof: Monte Carlo so far" in text
         assert "verdict (from the Monte Carlo)" in text and word in text, (word, text)
         assert "3 failures in 1000 trials inside the scan" in text
+
+
+def test_design_view_shows_the_optimiser_answer_and_applies_it(sched):
+    """The design view is linkacq.design's answer (the view's search grid); 'Apply' sets the
+    fields to the optimum, after which the scenario meets the requirement on the analytic
+    model and the view's 'this design' point is the optimum."""
+    from app.main import Dashboard
+    from linkacq import cost, design
+
+    d = Dashboard(query={"preset": "M2", "view": "design", "target_p_fail": "0.01"}, sched=sched)
+    try:
+        vd = d._data["design"]
+        r = design.optimise(d.scenario, n_grid=cost.DESIGN_VIEW_GRID,
+                            refinements=cost.DESIGN_VIEW_REFINEMENTS)
+        assert vd.extra["optimum"]["track_pitch"] == r.scenario["track_pitch"]
+        assert vd.points[curves.DESIGN_BEST][1] == pytest.approx(r.best.p_fail)
+        assert not d.apply_design.disabled and d.apply_design.visible
+        d._on_apply_design()
+        sc = d.scenario
+        assert sc.track_pitch == pytest.approx(r.scenario["track_pitch"])
+        assert sc.scan_speed == pytest.approx(r.scenario["scan_speed"])
+        assert design.evaluate(sc).p_fail <= 0.01 * (1 + 1e-9)
+        here = d._data["design"].points[curves.DESIGN_CURRENT]
+        assert here[1] == pytest.approx(design.evaluate(sc, design.SEARCH_QUADRATURE).p_fail)
+    finally:
+        d.mc.close()

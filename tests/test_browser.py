@@ -336,3 +336,19 @@ def test_copy_link_copies_the_share_link_of_the_current_view(server, page, conte
     _open(other, link)
     expect(other.locator(".key-numbers")).to_contain_text("170")
     other.close()
+
+
+def test_design_view_applies_the_optimum_to_the_fields(server, page):
+    """?view=design shows the front and the optimum; 'Apply the optimum to the fields' moves
+    the track-pitch field to the optimum's value and the share link follows."""
+    page.goto(server + "/main?view=design&preset=M2&target_p_fail=0.01")
+    button = page.locator(".apply-design button")
+    expect(button).to_be_enabled(timeout=60_000)
+    expect(page.locator(".view-note")).to_contain_text("fly D_t = ")
+    note = page.evaluate("""() => [...Bokeh.documents[0].all_models]
+      .find(m => (m.css_classes || []).includes('view-note')).text""")
+    pitch = float(re.search(r"fly D_t = ([0-9.e+-]+) µrad", note).group(1))
+    button.click()
+    expect(page).to_have_url(re.compile(r"track_pitch="), timeout=30_000)
+    got = float(re.search(r"track_pitch=([0-9.e+-]+)", page.url).group(1))
+    assert got == pytest.approx(pitch, rel=1e-3)  # the note prints 4 significant digits
