@@ -397,7 +397,8 @@ def design_overlay(vd: ViewData, backend: str = "bokeh") -> hv.Overlay:
     for y in vd.hlines.values():
         layers.append(hv.HLine(y, kdims=[kd, vdim]).opts(backend=backend,
                                                          **_mark(backend, "#AA3377")))
-    extra = dict(logx=True, logy=True, show_grid=True, legend_position="top_right",
+    # the front falls from the upper left: the legend goes where it is not
+    extra = dict(logx=True, logy=True, show_grid=True, legend_position="bottom_left",
                  title="Design: acquisition time vs P_fail (required P_fail dashed)")
     if backend == "bokeh":
         extra.update(responsive=True, min_height=420, framewise=True, tools=["hover", "save"])
