@@ -441,6 +441,17 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         sizes["jitter lattice points per trial"] = lat_mean
         trial_bytes += axes * _BYTES_LATTICE * lat_mean
         trial_work += axes * _WORK_UNIT * lat_max * (1.0 + embed)
+        if embed and plan.spectrum is not None:
+            # the embedding's autocovariance at up to (factor/2)·lattice-span lags, once per
+            # process (cached across sizes), each lag one sum over the ACF's pieces: a
+            # 20,000-row table at f up to 20 Hz ran for minutes. Counted as if per trial, at
+            # half a unit per piece-lag: measured 6–15 ns each (M1 power law 1 s for 1.6e8;
+            # 1,000- and 5,000-row tables 0.6 s for 4.1e7 and 11.6 s for 1.0e9)
+            lags = 0.5 * sampler.max_embedding_factor * lat_max
+            acf = float(plan.spectrum.autocovariance_cost())
+            if acf > 1.0:
+                sizes["autocovariance pieces × lags"] = lags * acf
+                trial_work += 0.5 * lags * acf
         chunk_bytes = max(chunk_bytes, axes * _F8 * lat_max * (2.0 + embed))
         if embed:  # noise.JitterSampler._coarse: ~128 MB of complex FFT work space per pass
             chunk_bytes += 2.0 * (1 << 23) * 16
@@ -805,6 +816,16 @@ def check_mc(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> Esti
     est = mc_estimate(sc, trials, estimator)
     if est.fits():
         return est
+    acf = est.sizes.get("autocovariance pieces × lags", 0.0)
+    if sc.psd_shape == "table" and sc.psd_table and acf > 0.5 * est.work:
+        lim = limits()
+        rows = len(sc.psd_table)
+        most = int(rows * lim.max_work / est.work)
+        raise CostError(
+            f"psd_table = {rows:,} rows up to {max(r[0] for r in sc.psd_table):g} Hz: the jitter "
+            f"sampler's autocovariance needs {_count(acf)} piece-lag sums ({_count(est.work)} element "
+            f"operations in all, limit {lim.max_work:.3g}, {ENV_MAX_WORK} or --max-work): at "
+            f"this band edge about {most:,} rows fit — resample the table (e.g. log-spaced)")
     drivers = _mc_drivers(sc, est)
     return check(est, sc, lambda s: mc_estimate(s, trials, estimator), drivers)
 

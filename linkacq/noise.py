@@ -343,6 +343,10 @@ class JitterSampler:
         self.variance = float(sum(s * s for s, _ in self._ou) + sum(float(c.variance()) for c in band))
         self.embedding_error = 0.0
         self._embeddings: Dict[int, Tuple[np.ndarray, float]] = {}
+        # autocovariance at lags k·step, k = 0, 1, …: shared by every embedding size (a
+        # tabulated spectrum costs one Filon sum per linear piece and lag; each embedding
+        # recomputing its own lags made 50 trials of a 1,000-row table take 5 s)
+        self._lag_cov = np.empty(0)
         self.step = None
         self.half_width = 0
         self.interpolation_error = 0.0
@@ -387,11 +391,12 @@ class JitterSampler:
         if n_c in self._embeddings:
             return self._embeddings[n_c]
         m = _even_fast_len(max(4 * n_c, 1024))
-        lag_c = np.empty(0)
         while True:
             k = np.arange(m // 2 + 1)
+            lag_c = self._lag_cov
             if lag_c.size < k.size:                       # lags are prefixes: extend only
                 lag_c = np.concatenate([lag_c, self._band_cov(k[lag_c.size:] * self.step)])
+                self._lag_cov = lag_c
             c = lag_c[:k.size]
             x = np.clip((k - (n_c - 1)) / max(m // 2 - (n_c - 1), 1), 0.0, 1.0)
             c = c * 0.5 * (1.0 + np.cos(np.pi * x))       # free lags tapered to zero

@@ -874,6 +874,11 @@ class TabulatedSpectrum(Spectrum):
         return _out(self._cum[i] + self._segment_integral(i, x))
 
     def _pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        # built once per table: each autocovariance call asked for them again (a 1,000-row
+        # table rebuilt 90,000 geometric pieces per Monte Carlo block)
+        cached = self.__dict__.get("_pieces_cache")
+        if cached is not None:
+            return cached
         parts = []
         for i in range(self._f.size - 1):
             f0, f1, s0, s1 = self._f[i], self._f[i + 1], self._s[i], self._s[i + 1]
@@ -881,7 +886,9 @@ class TabulatedSpectrum(Spectrum):
                 parts.append(_geometric_pieces(f0, f1, s0, self._alpha[i], LINEAR_RTOL))
             elif s0 > 0 or s1 > 0:
                 parts.append((np.array([f0]), np.array([f1]), np.array([s0]), np.array([s1])))
-        return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))  # type: ignore[return-value]
+        out = tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
+        self.__dict__["_pieces_cache"] = out
+        return out  # type: ignore[return-value]
 
     def _params(self) -> dict[str, Any]:
         return {"f": self._f_in.tolist(), "psd": self._p_in.tolist(), "sided": self._sided}

@@ -360,9 +360,18 @@ class CLIRun:
 
     def describe(self) -> str:
         cmd = " ".join(self.argv)
+        files = ""
+        for a in self.argv:  # the content of a file argument, to reproduce the case
+            if a.startswith(("--scenario=", "--psd-file=")):
+                path = a.split("=", 1)[1]
+                try:
+                    with open(path, "rb") as fh:
+                        files += f"\n  {path}: {fh.read(600)!r}"
+                except OSError:
+                    files += f"\n  {path}: (missing)"
         return (f"linkacq {cmd}\n  exit {self.code}, {self.seconds:.1f} s, peak RSS "
                 f"{self.max_rss / 2**20:.0f} MiB{' (TIMED OUT)' if self.timed_out else ''}\n"
-                f"  stdout: {self.out[:300]!r}\n  stderr: {self.err[-1500:]!r}")
+                f"  stdout: {self.out[:300]!r}\n  stderr: {self.err[-1500:]!r}{files}")
 
 
 def _limit_child():

@@ -295,3 +295,19 @@ def test_quick_figures_monte_carlo_points_are_not_refused(monkeypatch):
     for n in (1, 2, 3, 5, 6, 9, 10, 11):
         figures.build_figure(n, cfg, mc)
     assert len(seen) >= 20 and not refused, refused[:3]
+
+
+def test_a_long_psd_table_is_refused_by_its_autocovariance_cost():
+    """A tabulated spectrum's autocovariance costs one sum over its pieces per lag of the
+    sampler's embedding: 5,000 rows up to 5 Hz measured 11.6 s for 50 trials (a fuzzed
+    20,000-row table ran for minutes). Refused before computing, naming psd_table, its rows and
+    what fits; 1,000 rows at 1 Hz (measured < 1 s) still run."""
+    from linkacq import montecarlo
+
+    def table(n):
+        return Scenario(psd_shape="table", psd_table=[[1e-3 * (i + 1), 1.0] for i in range(n)])
+
+    with pytest.raises(cost.CostError, match=r"psd_table = 5,000 rows up to 5 Hz: .* rows fit"):
+        montecarlo.run(table(5000), 50, seed=0, executor="serial")
+    res = montecarlo.run(table(1000), 20, seed=0, executor="serial")
+    assert res.trials == 20

@@ -124,6 +124,29 @@ def _readme_exact(claims: dict, meta: dict, root: str = "") -> str:
             f"value within ±{MARGIN_EQUAL:.0%}: {v}).")
 
 
+#: Recorded benchmark runs (scripts/bench_record.py), relative to the repository root.
+BENCH_DIR = "benchmarks/results"
+
+
+def _benchmarks(claims: dict, meta: dict, root: str = "") -> str:
+    """README's benchmark table: each recorded run's command, machine, commit and output."""
+    d = os.path.join(root or _ROOT, BENCH_DIR)
+    names = sorted(f for f in os.listdir(d) if f.endswith(".json")) if os.path.isdir(d) else []
+    lines = ["| script and arguments | run (commit, date, CPUs, load before → after) | "
+             "what it printed |", "|---|---|---|"]
+    for f in names:
+        with open(os.path.join(d, f), encoding="utf-8") as fh:
+            r = json.load(fh)
+        cmd = " ".join([r["script"], *r["args"]]).replace("|", "/")
+        run = (f"{r['commit']}, {r['date']}, {r['cpus']} CPUs, load {r['load_before']} → "
+               f"{r['load_after']}, {r['wall_s']} s")
+        out = "<br>".join(line.strip().replace("|", "/") for line in r["output"] if line.strip())
+        lines.append(f"| `{cmd}` | {run} | {out} |")
+    if not names:
+        lines.append("| (none recorded: `python scripts/bench_record.py NAME -- ARGS`) | | |")
+    return "\n".join(lines)
+
+
 #: name → function(claims.json, meta.json) → the block's markdown.
 BLOCKS = {
     "full-run-summary": _summary,
@@ -133,6 +156,7 @@ BLOCKS = {
     "full-run-runtime": _runtime_row,
     "readme-full-run": _readme,
     "readme-exact-lim": _readme_exact,
+    "benchmarks": _benchmarks,
 }
 
 
