@@ -1,0 +1,58 @@
+"""Validate the exact correlated-track model (linkacq.trackcorr) against the Monte Carlo.
+
+Prints, per checked point: scenario, γ, the exact model (and its error estimate), the seed's
+heuristic P_uc[1 − ρ(T_rev)], Eq. 6, and the Monte Carlo P_fail with its 95 % Wilson interval
+and trial count.  Usage (2 cores, a few minutes):
+
+    PYTHONPATH=. python scripts/validate_trackcorr.py [--trials 20000] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+from linkacq import analytic, montecarlo, trackcorr
+from linkacq.scenario import preset
+
+
+def points(quick):
+    m2 = preset("M2")
+    g0 = m2.scan_speed
+    out = []
+    for model in ("hsm", "lim"):
+        for dof in (1, 2):
+            for f in ((1.0, 4.0) if quick else (0.25, 1.0, 2.0, 4.0, 8.0)):
+                kw = dict(scan_speed=g0 * f, dof=dof, model=model)
+                if model == "lim":
+                    # one window per side: T_int = T_pass/2 (J = 1), R_d fixed
+                    kw["integration_time"] = m2.detection_radius / (g0 * f)
+                out.append(m2.replace(**kw))
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--trials", type=int, default=20000)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args()
+    print("model dof gamma[µrad/s] rho(T_rev) exact(err) heuristic eq6 MC [95% CI] trials "
+          "inside? mc_s")
+    for sc in points(a.quick):
+        s = analytic.scales(sc)
+        exact, err = trackcorr.scenario_p_fail(sc, return_error=True)
+        t0 = time.perf_counter()
+        r = montecarlo.run(sc, a.trials, a.seed, executor="process", workers=a.workers)
+        lo, hi = r.ci95
+        inside = lo <= exact <= hi
+        print(f"{sc.model} {sc.dof} {sc.scan_speed:.4g} {s['rho_T_rev']:.3f} "
+              f"{exact:.4g}({err:.1g}) {s['p_fail_track_correlated']:.4g} {s['p_fail']:.4g} "
+              f"{r.p_fail:.4g} [{lo:.4g}, {hi:.4g}] {r.trials} {'yes' if inside else 'NO'} "
+              f"{time.perf_counter() - t0:.1f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
