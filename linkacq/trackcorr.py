@@ -64,8 +64,10 @@ from . import analytic
 __all__ = [
     "QMC_SEED",
     "combined_lim_note",
+    "default_tracks",
     "full_correlation_p_miss",
     "is_markov",
+    "lim_p_fail",
     "offset_averaged_p_fail",
     "p_fail",
     "p_fail_vs_scan_speed",
@@ -508,18 +510,30 @@ def p_fail(sigma, detection_radius, pitch, spectrum, sigma_uc, scan_speed, r_max
 
 
 def scenario_p_fail(scenario, method="auto", return_error=False):
-    """Exact correlated-track P_fail of a scenario (σ up to f_crit, operating R_d, D_t').
+    """Exact correlated-track P_fail of a scenario.
 
-    ``σ = spectrum.rms(f_crit)`` (Eq. 15), R_d = :func:`linkacq.analytic.operating_radius`,
+    * LIM (``scenario.model == "lim"``): :func:`lim_p_fail` — correlated tracks and correlated
+      windows, window means from the whole spectrum, R_d(n) from the scenario's E_crit.
+    * HSM, NLPM: :func:`p_fail` (frozen passages) with ``σ = spectrum.rms(f_crit)`` (Eq. 15),
+      R_d = :func:`linkacq.analytic.operating_radius` — the analytic model's inputs.  For the
+      HSM this is an upper bound of the Monte Carlo when σ is the full RMS (a frozen beam that
+      detects at closest approach also detects in continuous time), close to it where the
+      jitter barely changes during a passage (ρ(T_pass) → 1).
+
     D_t' = D_t + drift per revolution (Eq. 7), R_max of the scenario, 2N =
-    ``scenario.analytic_tracks`` or :func:`default_tracks`.  Without jitter: the σ → 0 limit
-    of Eq. 6 (the uncovered fraction of the pitch).
+    ``scenario.analytic_tracks`` or the default.  Without jitter: the σ → 0 limit of Eq. 6.
     """
     sc = scenario
     spec = sc.spectrum()
     rd = analytic.operating_radius(sc)
+    has_jitter = spec is not None and float(spec.variance()) > 0.0
+    if has_jitter and sc.model == "lim":
+        return lim_p_fail(spec, rd, sc.effective_pitch, sc.waist, sc.scan_speed,
+                          sc.integration_time, sc.sigma_uc, r_max=sc.r_max,
+                          e_crit=analytic.scenario_e_crit(sc),
+                          n_tracks=sc.analytic_tracks or None, return_error=return_error)
     sigma = 0.0
-    if spec is not None and float(spec.variance()) > 0.0:
+    if has_jitter:
         sigma = float(analytic.band_limited_sigma(spec, float(analytic.critical_frequency(
             sc.scan_speed, rd))))
     if not sigma > 0.0:

@@ -8,11 +8,11 @@ from typing import Callable
 
 import numpy as np
 
-from .. import analytic, spectra
+from .. import analytic, spectra, trackcorr
 from ..scenario import preset
 from . import series as S
 from .defs import GAMMA, LSD_53, RD
-from .physics import correlated_chain_p_fail, empirical_acf, window_mean_sigma
+from .physics import empirical_acf, window_mean_sigma
 from .runner import QUICK_TRIALS_FIG10, Config, MCRunner, exact_lim
 from .table import Table
 
@@ -89,17 +89,10 @@ def _fig4(cfg: Config, mc: MCRunner) -> Table:
     t.add(S.HEURISTIC, g,
           analytic.correlated_track_p_fail(p_uc, rho))
     t.add(S.RHO_TREV, g, rho, panel="rho")
-    # exact frozen-passage AR(1) chain, averaged over the Rayleigh-distributed target radius
-    rq = np.linspace(0.0, 1.0, 25)
-    rho_grid = np.concatenate([rq[:-1] * 0.98, [0.98]])
-    p_grid = correlated_chain_p_fail(sigma, m2.detection_radius, m2.track_pitch, rho_grid)
-    gl, wl = np.polynomial.laguerre.laggauss(24)  # r²/(2σ²) = u ~ Exp(1)
-    radii = m2.sigma_uc * np.sqrt(2 * gl)
+    # exact frozen-passage AR(1) chain, averaged over the truncated Rayleigh target radius
+    exact = trackcorr.p_fail(sigma, m2.detection_radius, m2.track_pitch, sp, m2.sigma_uc, g,
+                             r_max=m2.r_max, n_tracks=8, method="markov")
     f_r = m2.f_rolloff
-    exact = []
-    for gi in g:
-        rr = np.exp(-2 * math.pi * f_r * 2 * math.pi * radii / gi)
-        exact.append(float(np.sum(wl * np.interp(rr, rho_grid, p_grid))))
     t.add(S.AR1_CHAIN, g, exact)
     factors = [0.25, 1.0, 4.0] if cfg.quick else [0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0]
     for dof, name in ((1, S.MC_HSM_1DOF), (2, S.MC_HSM_2DOF)):
