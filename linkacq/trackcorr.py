@@ -74,6 +74,7 @@ __all__ = [
     "p_miss_linearised",
     "p_miss_markov",
     "p_miss_qmc",
+    "scales_entries",
     "scenario_p_fail",
     "track_correlation_matrix",
 ]
@@ -86,7 +87,7 @@ QMC_SCRAMBLES = 8
 #: of freedom, 99.9 % two-sided: 5.41).
 QMC_ERROR_FACTOR = 5.41
 #: Sobol points per scrambling, 2^QMC_LOG2.
-QMC_LOG2 = 11
+QMC_LOG2 = 10
 #: Cells of the Markov transfer operator over ±MARKOV_SPAN σ.
 MARKOV_CELLS = 400
 MARKOV_SPAN = 8.0
@@ -450,19 +451,29 @@ class _Table:
                                                 method=method, return_error=True)
             self.nodes = np.log(self.nodes)
         self.spline = interpolate.PchipInterpolator(self.nodes, vals)
+        # every other node: the interpolation error estimate (an odd count keeps both ends)
+        self.coarse = interpolate.PchipInterpolator(self.nodes[::2], vals[::2])
         self.err = float(np.max(errs))
 
-    def __call__(self, tau):
+    def _x(self, tau):
         tau = np.asarray(tau, dtype=float)
         if self.markov:
             x = np.exp(-2.0 * math.pi * self.fr * tau)
         else:
             x = np.log(np.clip(tau, np.exp(self.nodes[0]), np.exp(self.nodes[-1])))
-        return self.spline(np.clip(x, self.nodes[0], self.nodes[-1]))
+        return np.clip(x, self.nodes[0], self.nodes[-1])
+
+    def __call__(self, tau):
+        return self.spline(self._x(tau))
+
+    def interpolation_error(self, tau, weights):
+        """|fine − coarse table| of the weighted average (per row of ``tau``)."""
+        x = self._x(tau)
+        return np.abs((self.spline(x) - self.coarse(x)) @ weights)
 
 
 def p_fail(sigma, detection_radius, pitch, spectrum, sigma_uc, scan_speed, r_max=None,
-           n_tracks=None, method="auto", return_error=False, table_nodes=25):
+           n_tracks=None, method="auto", return_error=False, table_nodes=13):
     """Exact frozen-passage P_fail with correlated tracks, averaged over offset and radius.
 
     ``P_fail = ∫ p(r) (2/D_t) ∫_0^{D_t/2} P(x_t, r) dx_t dr`` with p(r) the Rayleigh density
@@ -490,9 +501,11 @@ def p_fail(sigma, detection_radius, pitch, spectrum, sigma_uc, scan_speed, r_max
         2N (default :func:`default_tracks`).
     method : {"auto", "markov", "qmc", "linearised"}
     return_error : bool
-        Also return an error estimate (QMC spread or grid halving; not the interpolation's).
+        Also return an error estimate: the largest error estimate of the table's nodes (QMC
+        spread or grid halving) plus the change when every other node is dropped from the
+        interpolation (largest over γ).
     table_nodes : int
-        Nodes of the table in T_rev (or ρ).
+        Nodes of the table in T_rev (or ρ); odd.
     """
     s, rd, d = _check(sigma, detection_radius, pitch)
     if r_max is None:
@@ -504,9 +517,10 @@ def p_fail(sigma, detection_radius, pitch, spectrum, sigma_uc, scan_speed, r_max
     table = _Table(s, rd, d, n_tracks, spectrum, taus.min(), taus.max(), method, table_nodes)
     out = table(taus) @ wr
     out = np.clip(out, 0.0, 1.0)
+    err = table.err + float(np.max(table.interpolation_error(taus, wr)))
     if not np.ndim(scan_speed):
         out = float(out[0])
-    return (out, table.err) if return_error else out
+    return (out, err) if return_error else out
 
 
 def scenario_p_fail(scenario, method="auto", return_error=False):
@@ -544,9 +558,38 @@ def scenario_p_fail(scenario, method="auto", return_error=False):
                   return_error=return_error)
 
 
+def scales_entries(scenario) -> dict:
+    """The exact correlated-track P_fail for ``linkacq scales``, next to the heuristic.
+
+    Keys: ``p_fail_track_correlated_exact`` (:func:`scenario_p_fail`; None where it does not
+    apply), ``p_fail_track_correlated_exact_error`` (its error estimate) and
+    ``p_fail_track_correlated_exact_model`` (which form was used, or why none).
+    """
+    sc = scenario
+    lim = sc.model == "lim"
+    spec = sc.spectrum()
+    if spec is None or not float(spec.variance()) > 0.0:
+        form = "no jitter: the σ → 0 limit of Eq. 6"
+    elif lim:
+        form = "correlated tracks and windows (LIM, fixed-seed QMC)"
+    else:
+        form = ("frozen passages, σ up to f_crit, "
+                + ("Markov transfer operator (Lorentzian)" if is_markov(spec)
+                   else "fixed-seed QMC"))
+    try:
+        p, e = scenario_p_fail(sc, return_error=True)
+    except ValueError as exc:
+        return {"p_fail_track_correlated_exact": None,
+                "p_fail_track_correlated_exact_error": None,
+                "p_fail_track_correlated_exact_model": f"not computed: {exc}"}
+    return {"p_fail_track_correlated_exact": float(p),
+            "p_fail_track_correlated_exact_error": float(e),
+            "p_fail_track_correlated_exact_model": form}
+
+
 def p_fail_vs_scan_speed(sigma, detection_radius, pitch, spectrum, sigma_uc, scan_speeds,
                          r_max=None, n_tracks=None, method="auto", sigma_nodes=5,
-                         table_nodes=25):
+                         table_nodes=13):
     """Exact correlated-track P_fail for many scan speeds with σ depending on γ.
 
     ``sigma`` is an array (one σ per γ, e.g. up to f_crit(γ), Eq. 15).  Where σ varies, the
@@ -584,7 +627,7 @@ def _qmc_offset_average(xs, ws, k_dims, d_sigma, radii_sigma, corr, log2_points)
 
 
 def lim_p_fail(spectrum, detection_radius, pitch, waist, scan_speed, integration_time,
-               sigma_uc, r_max=None, e_crit=None, n_tracks=None, table_nodes=12,
+               sigma_uc, r_max=None, e_crit=None, n_tracks=None, table_nodes=13,
                log2_points=QMC_LOG2, return_error=False):
     """Exact LIM P_fail with correlated tracks *and* correlated windows (Sec. 4.1 + 4.2).
 
@@ -651,9 +694,12 @@ def lim_p_fail(spectrum, detection_radius, pitch, waist, scan_speed, integration
         v, e = _qmc_offset_average(xs / sm, ws, kk, d / sm, rr, corr, log2_points)
         vals.append(v)
         errs.append(e)
-    spline = interpolate.PchipInterpolator(np.log(nodes), vals)
+    x = np.log(nodes)
+    spline = interpolate.PchipInterpolator(x, vals)
     out = float(np.clip(spline(np.log(taus)) @ wr, 0.0, 1.0))
-    return (out, float(max(errs))) if return_error else out
+    coarse = interpolate.PchipInterpolator(x[::2], vals[::2])(np.log(taus)) @ wr
+    err = float(max(errs)) + abs(out - float(coarse))
+    return (out, err) if return_error else out
 
 
 def combined_lim_note() -> str:

@@ -57,7 +57,8 @@ def test_full_correlation_is_the_single_jitter_miss(x):
     assert T.full_correlation_p_miss(x, s, rd, d, n) == pytest.approx(ref, abs=3e-5)
     assert float(T.p_miss_markov(x, s, rd, d, 1.0, n)) == pytest.approx(ref, abs=2e-3)
     corr = np.ones((n, n))
-    assert T.p_miss_qmc(x, s, rd, d, corr, n) == pytest.approx(ref, abs=1e-4)
+    q, qe = T.p_miss_qmc(x, s, rd, d, corr, n, return_error=True)
+    assert abs(q - ref) <= qe + 3e-5 and qe < 1e-3  # singular: the QMC's hardest case
     # the seed's heuristic gives 0 here (erratum 8)
     assert analytic.correlated_track_p_fail(0.3, 1.0) == 0.0
 
@@ -176,3 +177,23 @@ def test_hsm_frozen_model_bounds_mc_and_meets_it_at_high_speed(dof):
         assert lo <= p
         if factor == 8.0:
             assert p <= hi * 1.03
+
+
+def test_cli_scales_has_the_exact_key_next_to_the_heuristic(capsys):
+    import json
+
+    from linkacq import cli
+
+    assert cli.main(["scales", "--preset", "M2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    keys = list(out)
+    i = keys.index("p_fail_track_correlated")
+    assert keys[i + 1] == "p_fail_track_correlated_exact"
+    p, e = T.scenario_p_fail(preset("M2"), return_error=True)
+    assert out["p_fail_track_correlated_exact"] == pytest.approx(p, rel=1e-12)
+    assert out["p_fail_track_correlated_exact_error"] == pytest.approx(e, rel=1e-12)
+    assert "Markov" in out["p_fail_track_correlated_exact_model"]
+    # a LIM with more windows than the correlated LIM handles says so instead of failing
+    entries = T.scales_entries(preset("M2", model="lim"))
+    assert entries["p_fail_track_correlated_exact"] is None
+    assert "windows" in entries["p_fail_track_correlated_exact_model"]

@@ -172,8 +172,15 @@ def _run_analytic(args) -> int:
 
 
 def _run_scales(args) -> int:
+    from .. import trackcorr
+
     sc = scenario_from_args(args)
-    result = _library(analytic.scales, sc)
+    scale = _library(analytic.scales, sc)
+    result = {}
+    for k, v in scale.items():  # the exact correlated-track P_fail next to the heuristic
+        result[k] = v
+        if k == "p_fail_track_correlated":
+            result.update(_library(trackcorr.scales_entries, sc))
     if getattr(args, "json", False):
         emit(result, args)
     else:
