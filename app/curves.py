@@ -17,7 +17,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from linkacq import analytic, cost
+from linkacq import analytic, cost, trackcorr
 from linkacq.scenario import Scenario
 
 #: Views whose x axis is a scenario parameter that Monte Carlo can sweep.
@@ -273,6 +273,12 @@ def gamma_grid(sc: Scenario) -> np.ndarray:
     return np.geomspace(max(lo, 1e-6), min(hi, 1e9), N_GRID)
 
 
+#: Curve names of the scan-speed view: the exact correlated-track model (main) and the seed's
+#: heuristic (comparison).
+EXACT_TRACKS = "correlated tracks, exact (frozen passages)"
+HEURISTIC_TRACKS = "correlated tracks, seed's heuristic P_uc[1 − ρ] (approximation)"
+
+
 def gamma_data(sc: Scenario) -> ViewData:
     vd = ViewData("gamma", "scan speed γ [µrad/s]", "P_fail", logx=True)
     g = gamma_grid(sc)
@@ -288,15 +294,28 @@ def gamma_data(sc: Scenario) -> ViewData:
         rho = np.clip(np.asarray(sp.autocorrelation(t_rev), float), -1.0, 1.0)
     n_auto = _n_tracks(sc)
     p_uc = _p(sigma, sc, n_tracks=n_auto, drift_per_rev=sc.drift_per_rev)
+    exact_note = ""
+    if sp is None or not float(np.max(sigma)) > 0.0:
+        exact = p_uc  # no jitter: nothing to correlate
+    else:
+        exact, err = trackcorr.p_fail_vs_scan_speed(
+            sigma, rd, sc.effective_pitch, sp, sc.sigma_uc, g, r_max=sc.r_max,
+            n_tracks=sc.analytic_tracks or None, resolution="view", sigma_nodes=5,
+            return_error=True)
+        exact_note = f" Exact curve: error estimate ≤ {err:.2g} (absolute)."
+    vd.curves[EXACT_TRACKS] = (g, np.asarray(exact, float))
     vd.curves["uncorrelated limit (Eq. 6)"] = (g, p_uc)
-    vd.curves["correlated tracks (approximation)"] = (
+    vd.curves[HEURISTIC_TRACKS] = (
         g, np.clip(np.asarray(analytic.correlated_track_p_fail(p_uc, rho), float), 0.0, 1.0))
     gmin = _num(scales(sc), "gamma_min")
     vd.vlines["γ_min"] = gmin
     vd.hlines["required P_fail"] = sc.target_p_fail
     vd.points["operating point"] = (sc.scan_speed, operating_point(sc)[1])
     vd.note = ("σ integrated up to f_crit(γ) = γ/(4 R_d); track correlation ρ(T_rev(γ)). "
-               "γ_min: Eq. 11 (ρ(T_rev) = 1/e for the Lorentzian).")
+               "Exact: tracks jointly Gaussian with ρ(k·2πr/γ), averaged over the target "
+               "radius r and offset, passages frozen (linkacq.trackcorr); the seed's heuristic "
+               "P_uc[1 − ρ(T_rev)] for comparison (erratum 8). "
+               "γ_min: Eq. 11 (ρ(T_rev) = 1/e for the Lorentzian)." + exact_note)
     return vd
 
 

@@ -20,11 +20,13 @@ COLORS = {
     "2 tracks": "#EE6677", "N tracks": "#4477AA", "drift + (beam outward)": "#228833",
     "drift − (beam inward)": "#CCBB44",
     "analytic (σ up to f_crit)": "#4477AA", "uncorrelated windows (approx., σ ≤ 3 R_d)": "#EE6677",
-    "uncorrelated limit (Eq. 6)": "#4477AA", "correlated tracks (approximation)": "#EE6677",
+    "uncorrelated limit (Eq. 6)": "#4477AA",
+    "correlated tracks, exact (frozen passages)": "#228833",
+    "correlated tracks, seed's heuristic P_uc[1 − ρ] (approximation)": "#EE6677",
     "nominal spiral": "#BBBBBB", "jittered beam": "#4477AA", "PSD S₁(f)": "#4477AA",
 }
 DASHED = {"drift + (beam outward)", "drift − (beam inward)", "uncorrelated windows (approx., σ ≤ 3 R_d)",
-          "correlated tracks (approximation)"}
+          "correlated tracks, seed's heuristic P_uc[1 − ρ] (approximation)"}
 X_DIMS = {"rms": "sigma", "fcut": "f", "gamma": "gamma"}
 MC_COLOR = "#000000"
 #: Marker size of the operating point (0 = hidden: no finite operating point).

@@ -83,14 +83,30 @@ __all__ = [
 QMC_SEED = 20221115
 #: Independent scramblings whose spread gives the QMC error estimate.
 QMC_SCRAMBLES = 8
-#: Error estimate = this many standard errors over the scramblings (Student's t, 7 degrees
-#: of freedom, 99.9 % two-sided: 5.41).
-QMC_ERROR_FACTOR = 5.41
 #: Sobol points per scrambling, 2^QMC_LOG2.
 QMC_LOG2 = 10
 #: Cells of the Markov transfer operator over ±MARKOV_SPAN σ.
 MARKOV_CELLS = 400
 MARKOV_SPAN = 8.0
+#: Node counts: "fine" (library default) and "view" (the dashboard's scan-speed curve, ~16×
+#: fewer QMC points and fewer cells; its error estimate says what that costs).
+RESOLUTIONS = {
+    "fine": dict(log2_points=QMC_LOG2, scrambles=QMC_SCRAMBLES, n_cells=MARKOV_CELLS,
+                 offset_nodes=6),
+    "view": dict(log2_points=8, scrambles=4, n_cells=240, offset_nodes=4),
+}
+
+
+def _error_factor(scrambles):
+    """Standard errors of the mean over the scramblings for a 99.9 % two-sided bound
+    (Student's t with scrambles − 1 degrees of freedom; 5.41 for 8)."""
+    from scipy.stats import t
+
+    return float(t.ppf(0.9995, int(scrambles) - 1))
+#: Largest table in T_rev (non-Markov spectra).
+TABLE_MAX_NODES = 61
+#: Below this largest track correlation |ρ(k T_rev)| a table node uses the linearised form.
+WEAK_RHO = 0.02
 #: Largest number of tracks of the exact product.
 MAX_TRACKS = 16
 #: Gauss–Legendre nodes per piece of the offset average (pieces split at |R_d − k D_t|).
@@ -164,7 +180,7 @@ def full_correlation_p_miss(x_t, sigma, detection_radius, pitch, n_tracks):
         a = np.maximum(lo[:, i], reach)
         covered += np.clip(ndtr(hi[:, i]) - ndtr(a), 0.0, None) * (hi[:, i] > a)
         reach = np.maximum(reach, hi[:, i])
-    return analytic._out(1.0 - covered) if np.ndim(x_t) else float(1.0 - covered[0])
+    return (1.0 - covered) if np.ndim(x_t) else float(1.0 - covered[0])
 
 
 def p_miss_linearised(x_t, sigma, detection_radius, pitch, corr, n_tracks):
@@ -235,14 +251,14 @@ def _sov_miss(centres, radius, chol, u):
 
 
 def p_miss_qmc(x_t, sigma, detection_radius, pitch, corr, n_tracks, log2_points=QMC_LOG2,
-               return_error=False):
+               return_error=False, scrambles=QMC_SCRAMBLES):
     """P(all 2N tracks miss) at offsets x_t for any track correlation matrix (fixed-seed QMC).
 
     The miss event of Eq. 3 on every track, with the jitters jointly Gaussian
     (covariance σ² corr): Genz's separation of variables on the union of boxes, integrated with
     :data:`QMC_SCRAMBLES` scramblings of 2^``log2_points`` Sobol points from :data:`QMC_SEED`
-    (the same value on every call).  The error estimate is :data:`QMC_ERROR_FACTOR` standard
-    errors of the mean over the scramblings.
+    (the same value on every call).  The error estimate is the 99.9 % Student-t bound of the
+    mean over the ``scrambles`` scramblings.
 
     Parameters
     ----------
@@ -261,10 +277,10 @@ def p_miss_qmc(x_t, sigma, detection_radius, pitch, corr, n_tracks, log2_points=
     corr = np.asarray(corr, dtype=float)
     chol = np.linalg.cholesky(corr + 1e-10 * np.eye(k.size))
     centres = (x[:, None] - k * d) / s
-    u = _sobol(k.size - 1, int(log2_points), QMC_SCRAMBLES)
+    u = _sobol(k.size - 1, int(log2_points), int(scrambles))
     means = np.stack([_sov_miss(centres, rd / s, chol, us).mean(axis=1) for us in u])
     p = np.clip(means.mean(axis=0), 0.0, 1.0)
-    err = QMC_ERROR_FACTOR * means.std(axis=0, ddof=1) / math.sqrt(QMC_SCRAMBLES)
+    err = _error_factor(scrambles) * means.std(axis=0, ddof=1) / math.sqrt(len(u))
     if not np.ndim(x_t):
         p, err = float(p[0]), float(err[0])
     return (p, err) if return_error else p
@@ -356,16 +372,21 @@ def _offset_nodes(detection_radius, pitch, n_tracks, nodes=OFFSET_NODES):
 
 def offset_averaged_p_fail(sigma, detection_radius, pitch, n_tracks, *, spectrum=None,
                            revolution_time=None, rho=None, method="auto",
-                           return_error=False):
+                           return_error=False, resolution="fine"):
     """``(2/D_t) ∫_0^{D_t/2} P(x_t) dx_t`` (Eq. 6) with correlated tracks, at one T_rev.
 
     Give either ``spectrum`` and ``revolution_time`` (T_rev [s], lags k T_rev), or ``rho``
     (adjacent-track correlation of a Markov chain).  ``method``: "markov" (transfer operator,
     Lorentzian or ``rho``), "qmc" (any spectrum), "linearised" (first order in ρ), "auto"
     (markov where exact, else qmc).  Array ``revolution_time`` or ``rho`` → array out.
+    ``resolution``: a key of :data:`RESOLUTIONS` (node counts).
     """
     s, rd, d = _check(sigma, detection_radius, pitch)
-    xs, ws = _offset_nodes(rd, d, n_tracks)
+    if resolution not in RESOLUTIONS:
+        raise ValueError(f"resolution = {resolution!r} is unknown: choose "
+                         f"{' or '.join(RESOLUTIONS)}")
+    res = RESOLUTIONS[resolution]
+    xs, ws = _offset_nodes(rd, d, n_tracks, res["offset_nodes"])
     if rho is None:
         if spectrum is None or revolution_time is None:
             raise ValueError("give spectrum and revolution_time, or rho")
@@ -389,11 +410,14 @@ def offset_averaged_p_fail(sigma, detection_radius, pitch, n_tracks, *, spectrum
         lag = np.abs(k[:, None] - k[None, :])
         corrs = None if method == "markov" else [float(r) ** lag for r in rhos]
     if method == "markov":
-        p, e = p_miss_markov(xs, s, rd, d, rhos, n_tracks, return_error=True)
+        p, e = p_miss_markov(xs, s, rd, d, rhos, n_tracks, n_cells=res["n_cells"],
+                             return_error=True)
         p, e = np.atleast_2d(p), np.atleast_2d(e)
         val, err = p @ ws, e @ ws
     elif method == "qmc":
-        pe = [p_miss_qmc(xs, s, rd, d, c, n_tracks, return_error=True) for c in corrs]
+        pe = [p_miss_qmc(xs, s, rd, d, c, n_tracks, return_error=True,
+                         log2_points=res["log2_points"], scrambles=res["scrambles"])
+              for c in corrs]
         val = np.array([a @ ws for a, _ in pe])
         err = np.array([b @ ws for _, b in pe])
     elif method == "linearised":
@@ -432,7 +456,7 @@ class _Table:
     """Offset-averaged P_fail tabulated over T_rev (or ρ) at one σ, interpolated in log T_rev."""
 
     def __init__(self, sigma, detection_radius, pitch, n_tracks, spectrum, tau_lo, tau_hi,
-                 method, n_nodes):
+                 method, n_nodes, resolution="fine"):
         self.markov = method == "markov" or (method == "auto" and is_markov(spectrum))
         if self.markov:
             # P is smooth in ρ ∈ [0, 1]: nodes dense near ρ = 1 (where it changes fastest)
@@ -441,18 +465,35 @@ class _Table:
             self.nodes = 1.0 - q**2
             vals, errs = offset_averaged_p_fail(sigma, detection_radius, pitch, n_tracks,
                                                 rho=self.nodes, method="markov",
-                                                return_error=True)
+                                                return_error=True, resolution=resolution)
             order = np.argsort(self.nodes)
             self.nodes, vals, errs = self.nodes[order], vals[order], errs[order]
         else:
-            self.nodes = np.geomspace(tau_lo, tau_hi, n_nodes)
-            vals, errs = offset_averaged_p_fail(sigma, detection_radius, pitch, n_tracks,
-                                                spectrum=spectrum, revolution_time=self.nodes,
-                                                method=method, return_error=True)
+            # ~6 nodes per decade of T_rev (odd count), at least n_nodes
+            decades = math.log10(max(tau_hi / tau_lo, 1.0 + 1e-12))
+            n = min(TABLE_MAX_NODES, max(int(n_nodes), 2 * math.ceil(3.0 * decades) + 1))
+            self.nodes = np.geomspace(tau_lo, tau_hi, n)
+            k = np.arange(1, _tracks(n_tracks).size)
+            rho_max = np.max(np.abs(np.asarray(spectrum.autocorrelation(
+                k[None, :] * self.nodes[:, None]), dtype=float)), axis=1)
+            # weak correlation: the linearised form (error O(ρ²)); else the exact method
+            weak = (rho_max < WEAK_RHO) & (method == "auto")
+            vals, errs = np.empty(n), np.empty(n)
+            if weak.any():
+                vals[weak] = offset_averaged_p_fail(
+                    sigma, detection_radius, pitch, n_tracks, spectrum=spectrum,
+                    revolution_time=self.nodes[weak], method="linearised")
+                errs[weak] = (k.size * rho_max[weak]) ** 2 * vals[weak]  # second order
+            if (~weak).any():
+                vals[~weak], errs[~weak] = offset_averaged_p_fail(
+                    sigma, detection_radius, pitch, n_tracks, spectrum=spectrum,
+                    revolution_time=self.nodes[~weak], method=method, return_error=True,
+                    resolution=resolution)
             self.nodes = np.log(self.nodes)
-        self.spline = interpolate.PchipInterpolator(self.nodes, vals)
-        # every other node: the interpolation error estimate (an odd count keeps both ends)
-        self.coarse = interpolate.PchipInterpolator(self.nodes[::2], vals[::2])
+        with np.errstate(all="ignore"):  # flat stretches: pchip's harmonic mean of 0 slopes
+            self.spline = interpolate.PchipInterpolator(self.nodes, vals)
+            # every other node: the interpolation error estimate (an odd count keeps both ends)
+            self.coarse = interpolate.PchipInterpolator(self.nodes[::2], vals[::2])
         self.err = float(np.max(errs))
 
     def _x(self, tau):
@@ -473,7 +514,8 @@ class _Table:
 
 
 def p_fail(sigma, detection_radius, pitch, spectrum, sigma_uc, scan_speed, r_max=None,
-           n_tracks=None, method="auto", return_error=False, table_nodes=13):
+           n_tracks=None, method="auto", return_error=False, table_nodes=13,
+           resolution="fine"):
     """Exact frozen-passage P_fail with correlated tracks, averaged over offset and radius.
 
     ``P_fail = ∫ p(r) (2/D_t) ∫_0^{D_t/2} P(x_t, r) dx_t dr`` with p(r) the Rayleigh density
@@ -506,6 +548,8 @@ def p_fail(sigma, detection_radius, pitch, spectrum, sigma_uc, scan_speed, r_max
         interpolation (largest over γ).
     table_nodes : int
         Nodes of the table in T_rev (or ρ); odd.
+    resolution : str
+        Node counts, a key of :data:`RESOLUTIONS`.
     """
     s, rd, d = _check(sigma, detection_radius, pitch)
     if r_max is None:
@@ -514,7 +558,8 @@ def p_fail(sigma, detection_radius, pitch, spectrum, sigma_uc, scan_speed, r_max
     g = np.atleast_1d(np.asarray(scan_speed, dtype=float))
     r, wr = _radius_nodes(sigma_uc, r_max)
     taus = 2.0 * math.pi * r[None, :] / g[:, None]  # T_rev(r) at each γ
-    table = _Table(s, rd, d, n_tracks, spectrum, taus.min(), taus.max(), method, table_nodes)
+    table = _Table(s, rd, d, n_tracks, spectrum, taus.min(), taus.max(), method, table_nodes,
+                   resolution)
     out = table(taus) @ wr
     out = np.clip(out, 0.0, 1.0)
     err = table.err + float(np.max(table.interpolation_error(taus, wr)))
@@ -588,32 +633,53 @@ def scales_entries(scenario) -> dict:
 
 
 def p_fail_vs_scan_speed(sigma, detection_radius, pitch, spectrum, sigma_uc, scan_speeds,
-                         r_max=None, n_tracks=None, method="auto", sigma_nodes=5,
-                         table_nodes=13):
-    """Exact correlated-track P_fail for many scan speeds with σ depending on γ.
+                         r_max=None, n_tracks=None, method="auto", sigma_nodes=7,
+                         table_nodes=13, resolution="fine", return_error=False):
+    """Exact correlated-track P_fail for many scan speeds, σ depending on γ (e.g. Eq. 15).
 
-    ``sigma`` is an array (one σ per γ, e.g. up to f_crit(γ), Eq. 15).  Where σ varies, the
-    radius-averaged P_fail is computed at ``sigma_nodes`` Chebyshev nodes of σ and interpolated
-    (P is smooth in σ); 2N is chosen at the largest σ.  Returns an array like ``scan_speeds``.
+    ``sigma`` has one σ per γ.  Where σ varies, the correction factor of the correlations,
+    ``P_exact / P_uc`` (P_uc: Eq. 6 with the same 2N tracks), is computed at ``sigma_nodes``
+    Chebyshev–Lobatto nodes of log σ (each node: one T_rev table serving every γ, see
+    :func:`p_fail`) and interpolated by the Lagrange polynomial through them; the curve is
+    ``P_uc(σ(γ)) × factor``.  The factor is smooth in σ and tends to 1 where the tracks
+    decorrelate, where P itself spans many decades.  2N is chosen at the largest σ.
+
+    Returns
+    -------
+    ndarray, or (ndarray, float) with ``return_error``
+        P_fail per γ (and the largest error estimate of the nodes: QMC / grid and table
+        interpolation; the σ interpolation's own error is not included).
     """
     g = np.asarray(scan_speeds, dtype=float)
     sig = np.broadcast_to(np.asarray(sigma, dtype=float), g.shape)
     lo, hi = float(sig.min()), float(sig.max())
     n_tracks = n_tracks or default_tracks(hi, detection_radius, pitch)
-    kw = dict(r_max=r_max, n_tracks=n_tracks, method=method, table_nodes=table_nodes)
+    kw = dict(r_max=r_max, n_tracks=n_tracks, method=method, table_nodes=table_nodes,
+              resolution=resolution, return_error=True)
     if hi - lo <= 1e-9 * hi:
-        return np.asarray(p_fail(hi, detection_radius, pitch, spectrum, sigma_uc, g, **kw))
-    m = int(sigma_nodes)
-    cheb = np.cos(math.pi * (np.arange(m) + 0.5) / m)
-    nodes = 0.5 * (lo + hi) + 0.5 * (hi - lo) * cheb / cheb[0]  # include the end points
-    vals = np.stack([p_fail(sn, detection_radius, pitch, spectrum, sigma_uc, g, **kw)
-                     for sn in nodes])  # (m, γ)
-    bary = interpolate.BarycentricInterpolator(nodes)
-    out = np.empty(g.shape)
-    for j in range(g.size):  # interpolate each γ's column at its own σ
-        bary.set_yi(vals[:, j])
-        out[j] = bary(sig[j])
-    return np.clip(out, 0.0, 1.0)
+        out, err = p_fail(hi, detection_radius, pitch, spectrum, sigma_uc, g, **kw)
+        return (np.asarray(out), err) if return_error else np.asarray(out)
+    m = max(2, int(sigma_nodes))
+    t = np.cos(math.pi * np.arange(m) / (m - 1))  # Chebyshev–Lobatto on [−1, 1]
+    x_nodes = 0.5 * (math.log(lo) + math.log(hi)) + 0.5 * (math.log(hi) - math.log(lo)) * t
+    s_nodes = np.exp(x_nodes)
+    factors, err = [], 0.0
+    for sn in s_nodes:
+        p, e = p_fail(sn, detection_radius, pitch, spectrum, sigma_uc, g, **kw)
+        p_uc = float(analytic.p_fail(sn, detection_radius, pitch, n_tracks=n_tracks))
+        factors.append(np.asarray(p) / p_uc if p_uc > 0 else np.ones(g.shape))
+        err = max(err, e)
+    factors = np.stack(factors)  # (nodes, γ)
+    x = np.log(sig)
+    basis = np.ones((m, g.size))  # Lagrange basis at each γ's log σ
+    for j in range(m):
+        for i in range(m):
+            if i != j:
+                basis[j] *= (x - x_nodes[i]) / (x_nodes[j] - x_nodes[i])
+    factor = np.sum(basis * factors, axis=0)
+    p_uc = np.asarray(analytic.p_fail(sig, detection_radius, pitch, n_tracks=n_tracks))
+    out = np.clip(p_uc * factor, 0.0, 1.0)
+    return (out, err) if return_error else out
 
 
 def _qmc_offset_average(xs, ws, k_dims, d_sigma, radii_sigma, corr, log2_points):
@@ -622,7 +688,7 @@ def _qmc_offset_average(xs, ws, k_dims, d_sigma, radii_sigma, corr, log2_points)
     centres = xs[:, None] - k_dims[None, :] * d_sigma
     u = _sobol(corr.shape[0] - 1, int(log2_points), QMC_SCRAMBLES)
     means = np.stack([_sov_miss(centres, radii_sigma, chol, us).mean(axis=1) @ ws for us in u])
-    return float(means.mean()), float(QMC_ERROR_FACTOR * means.std(ddof=1)
+    return float(means.mean()), float(_error_factor(QMC_SCRAMBLES) * means.std(ddof=1)
                                       / math.sqrt(QMC_SCRAMBLES))
 
 

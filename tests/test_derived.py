@@ -86,7 +86,7 @@ def test_dashboard_gamma_view_uses_eq8_and_eq12():
     assert p_uc[i] == pytest.approx(float(analytic.p_fail(sigma, 25.0, 48.0)), rel=1e-9)
     t_rev = math.sqrt(math.pi / 2.0) * 291.0 * 2.0 * math.pi / g[i]  # Eq. 8
     rho = float(sc.spectrum().autocorrelation(t_rev))
-    _, p_c = vd.curves["correlated tracks (approximation)"]
+    _, p_c = vd.curves[curves.HEURISTIC_TRACKS]
     assert p_c[i] == pytest.approx(p_uc[i] * (1.0 - rho), rel=1e-9)
 
 

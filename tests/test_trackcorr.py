@@ -197,3 +197,20 @@ def test_cli_scales_has_the_exact_key_next_to_the_heuristic(capsys):
     entries = T.scales_entries(preset("M2", model="lim"))
     assert entries["p_fail_track_correlated_exact"] is None
     assert "windows" in entries["p_fail_track_correlated_exact_model"]
+
+
+def test_dashboard_scan_speed_view_draws_the_exact_model_and_the_heuristic():
+    from app import curves
+
+    sc = preset("M2")
+    vd = curves.gamma_data(sc)
+    g, exact = vd.curves[curves.EXACT_TRACKS]
+    _, heur = vd.curves[curves.HEURISTIC_TRACKS]
+    assert list(vd.curves)[0] == curves.EXACT_TRACKS  # the main curve
+    rd = analytic.operating_radius(sc)
+    for i in (40, 100):
+        sigma = float(sc.spectrum().rms(g[i] / (4.0 * rd)))  # Eq. 15 at f_crit(γ)
+        ref = T.p_fail(sigma, rd, sc.effective_pitch, sc.spectrum(), sc.sigma_uc, g[i],
+                       r_max=sc.r_max, n_tracks=T.default_tracks(sigma, rd, sc.effective_pitch))
+        assert exact[i] == pytest.approx(ref, rel=0.01)  # the view's coarser nodes
+    assert not np.allclose(exact, heur, rtol=0.05)
