@@ -160,6 +160,27 @@ def _check(sigma, detection_radius, pitch):
     return s, float(detection_radius), float(pitch)
 
 
+def _check_target(sigma_uc, r_max):
+    su = float(sigma_uc)
+    if not (math.isfinite(su) and su > 0.0):
+        raise ValueError(f"sigma_uc = {sigma_uc!r} µrad is out of range: must be finite and "
+                         f"> 0 µrad")
+    if r_max is None:
+        return su, su * math.sqrt(-2.0 * math.log(1e-6))
+    rm = float(r_max)
+    if not (math.isfinite(rm) and rm > 0.0):
+        raise ValueError(f"r_max = {r_max!r} µrad is out of range: must be finite and > 0 µrad")
+    return su, rm
+
+
+def _check_speed(scan_speed):
+    g = np.atleast_1d(np.asarray(scan_speed, dtype=float))
+    if g.size == 0 or not np.all(np.isfinite(g) & (g > 0.0)):
+        raise ValueError(f"scan_speed = {scan_speed!r} µrad/s is out of range: must be finite "
+                         f"and > 0 µrad/s")
+    return g
+
+
 def full_correlation_p_miss(x_t, sigma, detection_radius, pitch, n_tracks):
     """P(all 2N tracks miss) when every track has the same jitter (ρ = 1).
 
@@ -552,10 +573,9 @@ def p_fail(sigma, detection_radius, pitch, spectrum, sigma_uc, scan_speed, r_max
         Node counts, a key of :data:`RESOLUTIONS`.
     """
     s, rd, d = _check(sigma, detection_radius, pitch)
-    if r_max is None:
-        r_max = sigma_uc * math.sqrt(-2.0 * math.log(1e-6))
+    sigma_uc, r_max = _check_target(sigma_uc, r_max)
     n_tracks = n_tracks or default_tracks(s, rd, d)
-    g = np.atleast_1d(np.asarray(scan_speed, dtype=float))
+    g = _check_speed(scan_speed)
     r, wr = _radius_nodes(sigma_uc, r_max)
     taus = 2.0 * math.pi * r[None, :] / g[:, None]  # T_rev(r) at each γ
     table = _Table(s, rd, d, n_tracks, spectrum, taus.min(), taus.max(), method, table_nodes,
@@ -727,8 +747,9 @@ def lim_p_fail(spectrum, detection_radius, pitch, waist, scan_speed, integration
     from . import correlated
     from .noise import window_mean_covariance
 
-    g, t_int = float(scan_speed), float(integration_time)
-    rd, d = float(detection_radius), float(pitch)
+    g, t_int = float(_check_speed(scan_speed)[0]), float(integration_time)
+    _, rd, d = _check(1.0, detection_radius, pitch)
+    sigma_uc, r_max = _check_target(sigma_uc, r_max)
     n_w = analytic.n_windows_in_passage(rd, g, t_int)
     if n_w > correlated.MAX_WINDOWS:
         raise ValueError(f"{n_w} windows per passage: the correlated-track LIM is limited to "
@@ -747,8 +768,6 @@ def lim_p_fail(spectrum, detection_radius, pitch, waist, scan_speed, integration
     kk = np.repeat(k, jo.size)
     jj = np.tile(jo, k.size)
     rr = np.tile(rad, k.size) / sm
-    if r_max is None:
-        r_max = sigma_uc * math.sqrt(-2.0 * math.log(1e-6))
     r, wr = _radius_nodes(sigma_uc, r_max)
     taus = 2.0 * math.pi * r / g
     xs, ws = _offset_nodes(float(radii.max()), d, n_tracks)

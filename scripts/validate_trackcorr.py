@@ -39,17 +39,24 @@ def main():
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args()
-    print("model dof gamma[µrad/s] rho(T_rev) exact(err) heuristic eq6 MC [95% CI] trials "
-          "inside? mc_s")
+    print("exact: LIM = correlated tracks and windows (trackcorr.lim_p_fail); HSM = frozen "
+          "passages, σ up to f_crit (trackcorr.p_fail); bound = frozen, full RMS (HSM upper bound)")
+    print("model dof gamma[µrad/s] rho(T_rev) rho(T_pass) exact(err) bound heuristic eq6 "
+          "MC [95% CI] trials inside? mc_s")
     for sc in points(a.quick):
         s = analytic.scales(sc)
         exact, err = trackcorr.scenario_p_fail(sc, return_error=True)
+        sp = sc.spectrum()
+        bound = trackcorr.p_fail(float(sp.rms()), sc.detection_radius, sc.effective_pitch, sp,
+                                 sc.sigma_uc, sc.scan_speed, r_max=sc.r_max)
+        rho_pass = float(sp.autocorrelation(s["T_pass"]))
         t0 = time.perf_counter()
         r = montecarlo.run(sc, a.trials, a.seed, executor="process", workers=a.workers)
         lo, hi = r.ci95
         inside = lo <= exact <= hi
-        print(f"{sc.model} {sc.dof} {sc.scan_speed:.4g} {s['rho_T_rev']:.3f} "
-              f"{exact:.4g}({err:.1g}) {s['p_fail_track_correlated']:.4g} {s['p_fail']:.4g} "
+        print(f"{sc.model} {sc.dof} {sc.scan_speed:.4g} {s['rho_T_rev']:.3f} {rho_pass:.3f} "
+              f"{exact:.4g}({err:.1g}) {bound:.4g} {s['p_fail_track_correlated']:.4g} "
+              f"{s['p_fail']:.4g} "
               f"{r.p_fail:.4g} [{lo:.4g}, {hi:.4g}] {r.trials} {'yes' if inside else 'NO'} "
               f"{time.perf_counter() - t0:.1f}", flush=True)
 

@@ -133,6 +133,13 @@ def test_bad_input_is_refused():
         T.offset_averaged_p_fail(S, RD, D, 7, rho=0.5)
     with pytest.raises(ValueError, match="method"):
         T.offset_averaged_p_fail(S, RD, D, 8, rho=0.5, method="nope")
+    sp = preset("M2").spectrum()
+    with pytest.raises(ValueError, match=r"scan_speed = .* µrad/s"):
+        T.p_fail(S, RD, D, sp, 291.0, 0.0)
+    with pytest.raises(ValueError, match=r"sigma_uc = .* µrad"):
+        T.p_fail(S, RD, D, sp, -1.0, 1e4)
+    with pytest.raises(ValueError, match=r"r_max = .* µrad"):
+        T.p_fail(S, RD, D, sp, 291.0, 1e4, r_max=float("nan"))
 
 
 # --- against the Monte Carlo engine (M2, Lorentzian jitter) -----------------------------------
