@@ -37,11 +37,14 @@ curve that way (σ up to f_crit(γ), Eq. 15, interpolated between a few σ nodes
 
 Scope and what it leaves out (say so where it is used):
 
-* frozen passages: the jitter is constant during one passage, as in Eq. 3–6.  HSM with
-  jitter that changes within T_pass = 2R_d/γ detects more often than this model says (the
-  Monte Carlo falls below it at low γ, where ρ(T_pass) is well below 1); the LIM's correlated
-  windows (:mod:`linkacq.correlated`) are the other half of that story — see
-  :func:`combined_lim_note`.
+* frozen passages in :func:`p_fail`: the jitter is constant during one passage, as in
+  Eq. 3–6.  For the LIM, :func:`lim_p_fail` drops that assumption: the window means of all
+  windows of all 2N tracks are jointly Gaussian (the exact LIM of :mod:`linkacq.correlated`
+  with correlated tracks), and it agrees with the LIM Monte Carlo (scripts/validate_trackcorr.py).
+  The HSM with jitter that changes within T_pass = 2R_d/γ detects more often than the frozen
+  model says: with the full RMS the frozen model is an upper bound of the HSM (a beam within
+  R_d at closest approach is detected), 3 % (ρ(T_pass) = 0.997) to 40 % (ρ(T_pass) = 0.91)
+  above the M2 Monte Carlo; a continuous-time HSM form is not implemented.
 * uniform lags k T_rev(r): for the Archimedean spiral the lag between tracks i and k is
   (k − i) T_rev at the radius midway between them, i.e. the uniform lag is exact to relative
   order N D_t / r; tracks inside the scan centre are kept (P(r < N D_t) is small).
@@ -63,7 +66,6 @@ from . import analytic
 
 __all__ = [
     "QMC_SEED",
-    "combined_lim_note",
     "default_tracks",
     "full_correlation_p_miss",
     "is_markov",
@@ -785,19 +787,3 @@ def lim_p_fail(spectrum, detection_radius, pitch, waist, scan_speed, integration
     coarse = interpolate.PchipInterpolator(x[::2], vals[::2])(np.log(taus)) @ wr
     err = float(max(errs)) + abs(out - float(coarse))
     return (out, err) if return_error else out
-
-
-def combined_lim_note() -> str:
-    """How correlated tracks combine with the correlated windows of the exact LIM.
-
-    Not implemented as one number yet.  The exact LIM (:func:`linkacq.correlated.lim_p_fail`)
-    makes the 2J window means of one passage jointly Gaussian and keeps the tracks independent;
-    this module makes the 2N tracks jointly Gaussian and freezes each passage.  Both are limits
-    of one Gaussian union-of-boxes probability in 2N·2J dimensions: the window mean m_{k,j} of
-    window j on track k, with covariance ``window_mean_covariance`` at lags
-    ``(t_k − t_i) + (j − l) T_int`` (t_k = k T_rev(r)), misses iff it lies outside
-    (x_t − kD_t − R_d(n_j), x_t − kD_t + R_d(n_j)); :func:`p_miss_qmc`'s separation of variables
-    applies unchanged to that 2N·2J-dimensional region (the same radius per box is the only
-    change), then the offset and radius averages of :func:`p_fail`.
-    """
-    return combined_lim_note.__doc__
