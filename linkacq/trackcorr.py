@@ -645,7 +645,7 @@ def scales_entries(scenario) -> dict:
                    else "fixed-seed QMC"))
     try:
         p, e = scenario_p_fail(sc, return_error=True)
-    except ValueError as exc:
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         return {"p_fail_track_correlated_exact": None,
                 "p_fail_track_correlated_exact_error": None,
                 "p_fail_track_correlated_exact_model": f"not computed: {exc}"}
