@@ -315,7 +315,10 @@ def gamma_data(sc: Scenario) -> ViewData:
                "Exact: tracks jointly Gaussian with ρ(k·2πr/γ), averaged over the target "
                "radius r and offset, passages frozen (linkacq.trackcorr); the seed's heuristic "
                "P_uc[1 − ρ(T_rev)] for comparison (erratum 8). "
-               "γ_min: Eq. 11 (ρ(T_rev) = 1/e for the Lorentzian)." + exact_note)
+               "γ_min: Eq. 11 (ρ(T_rev) = 1/e for the Lorentzian)." + exact_note
+               + (" For the HSM the frozen-passage curve is an upper bound: jitter that moves "
+                  "during a passage gives more chances to detect (3–40 % above the HSM Monte "
+                  "Carlo on M2, scripts/validate_trackcorr.py)." if sc.model == "hsm" else ""))
     return vd
 
 
