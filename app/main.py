@@ -9,23 +9,22 @@ scheduler of :mod:`app.scheduler`.
 from __future__ import annotations
 
 import io
-import json
-import math
 import threading
 import time
 from functools import partial
 
 import holoviews as hv
-import numpy as np
 import panel as pn
 import param
 from panel.io.state import set_curdoc
 
 from linkacq import spectra
-from linkacq.analytic import SCALES_UNITS, undefined_note
-from linkacq.scenario import PRESETS, Choice, Count, Quantity, Scenario, ScenarioError
+from linkacq.scenario import PRESETS, Scenario, ScenarioError
 
-from app import compute, curves, lifecycle, plots, safe, scheduler
+from app import card, compute, curves, lifecycle, plots, safe, scheduler
+from app.card import CARD_GROUPS, CARD_INLINE  # noqa: F401 -- the card's declaration, re-exported
+from app.controls import GROUPS, VISIBLE_WHEN, Control, fmt_value as _fmt_value, message_pane
+from app.patching import patch_mc as _patch_mc, patch_sweep as _patch_sweep
 from app.resources import use_local_resources
 from app.scheduler import LIVE_DASHBOARDS
 from app import state as appstate
@@ -33,79 +32,6 @@ from app import state as appstate
 hv.extension("bokeh", logo=False)
 pn.extension(notifications=False, sizing_mode="stretch_width")
 
-#: Parameters in the sidebar, grouped; every widget comes from the parameter's declaration.
-GROUPS = {
-    "Scan & detection": ["detection_radius", "track_pitch", "scan_speed", "integration_time",
-                         "sigma_uc", "beam_waist", "model", "detection_mode",
-                         "reference_integration_time"],
-    "Jitter spectrum": ["psd_shape", "level_kind", "lsd", "rms", "sided", "f_cut", "f_rolloff",
-                        "powerlaw_exponent", "f_low", "f_high", "dof"],
-    "Drift": ["drift_per_rev", "drift_radius"],
-    "Requirement & model": ["target_p_fail", "analytic_tracks", "scan_radius"],
-    "Acquisition time": ["rescan_policy", "reset_time", "max_scans"],
-}
-#: Widgets shown only for some values of another parameter.
-VISIBLE_WHEN = {
-    "lsd": ("level_kind", {"lsd"}), "rms": ("level_kind", {"rms"}),
-    "f_cut": ("psd_shape", {"blwgn"}), "f_rolloff": ("psd_shape", {"lorentz"}),
-    "powerlaw_exponent": ("psd_shape", {"powerlaw"}), "f_low": ("psd_shape", {"powerlaw"}),
-    "f_high": ("psd_shape", {"powerlaw"}),
-    "reference_integration_time": ("detection_mode", {"fixed_ecrit"}),
-    "reset_time": ("rescan_policy", {"restart"}),
-}
-CHOICE_LABELS = {
-    "psd_shape": {"blwgn": "band-limited white (BLWGN)", "lorentz": "1/f² Lorentzian (roll-off f_r)",
-                  "powerlaw": "power law f^-α", "table": "uploaded CSV table", "none": "no jitter"},
-    "level_kind": {"lsd": "LSD (spectral level)", "rms": "RMS per axis"},
-    "sided": {"two": "two-sided (seed's convention)", "one": "one-sided"},
-    "model": {"hsm": "HSM (hard sphere)", "lim": "LIM (linear integration)",
-              "nlpm": "NLPM (non-linear physical)"},
-    "detection_mode": {"fixed_rd": "fixed R_d", "fixed_ecrit": "fixed E_crit"},
-    "dof": {1: "1 (radial only)", 2: "2 (radial + tangential)"},
-    "rescan_policy": {"restart": "restart from the centre", "continue": "reverse at R_max"},
-}
-#: The key-number card: groups of (key of linkacq.analytic.scales, what it is in words).
-#: Every key of scales() is in one group (tests/test_app_state.py checks it), so no internal
-#: key is shown as such; units come from SCALES_UNITS.
-CARD_GROUPS = {
-    "Time scales": [
-        ("T_rev", "revolution time at σ_uc, T_rev (Eq. 8)"),
-        ("T_pass", "passage time over the detection circle, T_pass = 2R_d/γ"),
-        ("f_crit", "critical jitter frequency f_crit (Eq. 12)"),
-        ("f_ny", "Nyquist frequency of the windows, 1/(2T_int)"),
-        ("gamma_min", "scan speed for uncorrelated tracks, γ_min"),
-        ("rho_T_rev", "jitter correlation between tracks, ρ(T_rev)"),
-    ],
-    "Detection and geometry": [
-        ("detection_radius", "detection radius of the first window, R_d(1)"),
-        ("rd2", "detection radius of the second window, R_d(2) (Eq. 2)"),
-        ("n_windows", "integration windows per passage"),
-        ("window_radii", "detection radii of the first windows, R_d(1…4)"),
-        ("effective_pitch", "effective track pitch D_t' = D_t + drift (Eq. 7)"),
-        ("overlap", "overlap of neighbouring tracks, 2R_d − D_t"),
-        ("overlap_effective", "overlap with drift, 2R_d − D_t'"),
-        ("radial_velocity", "radial drift velocity v_r"),
-        ("n_tracks", "tracks in the product of Eq. 5, 2N (0: all, Poisson-summed)"),
-    ],
-    "Jitter": [
-        ("jitter_rms_axis", "jitter RMS per axis, whole spectrum"),
-        ("jitter_rms_total", "jitter RMS over the degrees of freedom"),
-        ("sigma_f_crit", "jitter RMS up to f_crit, σ (Eq. 15)"),
-        ("p_fail_window_asymptote", "P_fail with uncorrelated windows (Sec. 4.2)"),
-        ("p_fail_track_correlated", "P_fail with correlated tracks, P_uc[1 − ρ] (heuristic)"),
-    ],
-    "Tolerances at the required P_fail": [
-        ("tolerable_sigma", "largest jitter RMS σ"),
-        ("tolerable_drift_per_rev", "largest drift per revolution at σ"),
-        ("tolerable_radial_velocity", "largest radial drift velocity at σ"),
-        ("tolerable_pitch", "largest track pitch at σ"),
-    ],
-    "Acquisition time": [
-        ("mean_acquisition_time", "mean time to reach the target without misses, "
-                                  "2πσ_uc²/(γD_t') (the Acquisition time view adds misses "
-                                  "and re-scans)"),
-    ],
-}
 COPY_LABEL = "Copy link to this view"
 COPY_JS = f"""
 const label = {COPY_LABEL!r};
@@ -116,10 +42,6 @@ if (navigator.clipboard && window.isSecureContext) {{
 }} else {{
   done('Copy needs https or localhost: use the address bar')
 }}"""
-#: scales() keys shown inside another row (gamma_min_method with γ_min) or in the answer.
-CARD_INLINE = {"gamma_min_method", "p_fail", "target_p_fail", "verdict"}
-#: Log sliders: (low, high) of the slider when the declaration has no softbounds.
-LOG_RANGES = {"target_p_fail": (1e-9, 0.5)}
 TRIALS_DEFAULT = 4000
 #: Shortest interval between two Monte Carlo pushes to the browser [s].
 MC_PUSH_INTERVAL = 0.4
@@ -127,135 +49,6 @@ MC_PUSH_INTERVAL = 0.4
 COMPUTING_NOTE_MS = 150
 #: A stream that only says "draw again": the DynamicMaps read the data from the dashboard.
 Redraw = hv.streams.Stream.define("Redraw")
-
-
-class MessageBox(pn.pane.HTML):
-    """An alert box with Panel's alert look, showing HTML from :func:`app.safe.message_html`.
-
-    Not ``pn.pane.Alert``: that is Markdown, which renders raw HTML found in its text.
-    """
-
-    _stylesheets = [*pn.pane.HTML._stylesheets, *pn.pane.Alert._stylesheets]
-
-
-def _message_pane(kind: str, css_class: str, html: str = "", visible: bool = False) -> MessageBox:
-    return MessageBox(html, css_classes=[css_class, "alert", f"alert-{kind}"], visible=visible,
-                      sizing_mode="stretch_width")
-
-
-def _label(p) -> str:
-    unit = getattr(p, "unit", "")
-    return f"{p.label} [{unit}]" if unit else p.label
-
-
-def _fmt_value(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
-
-
-class LogSlider:
-    """A slider over log10(value): the declaration's softbounds, value shown in real units."""
-
-    def __init__(self, name, p, value):
-        lo, hi = (p.softbounds if p.softbounds and None not in p.softbounds
-                  else LOG_RANGES.get(name, p.bounds))
-        self.widget = pn.widgets.FloatSlider(
-            label=_label(p), start=math.log10(lo), end=math.log10(hi), step=0.01,
-            value=self._to(value), format=_LogFormatter(), css_classes=[f"ctl-{name}"])
-
-    @staticmethod
-    def _to(v):
-        return math.log10(v)
-
-    def get(self):
-        return float(f"{10 ** self.widget.value:.6g}")
-
-    def set(self, v):
-        lo, hi = self.widget.start, self.widget.end
-        self.widget.value = min(max(math.log10(v), lo), hi)
-
-
-def _LogFormatter():
-    from bokeh.models import CustomJSTickFormatter
-
-    return CustomJSTickFormatter(code="return Number(Math.pow(10, tick).toPrecision(3)).toString()")
-
-
-class Control:
-    """One scenario parameter's widget, generated from its declaration."""
-
-    def __init__(self, name: str, value):
-        p = Scenario.param[name]
-        self.name, self.p = name, p
-        self._log = None
-        doc = p.doc or ""
-        desc = {"description": doc}
-        cls = [f"ctl-{name}"]
-        if isinstance(p, Choice):
-            labels = CHOICE_LABELS.get(name, {})
-            opts = {labels.get(o, str(o)): o for o in p.objects}
-            self.widget = pn.widgets.Select(label=p.label, options=opts, value=value,
-                                            css_classes=cls, **desc)
-        elif isinstance(p, Count):
-            lo, hi = p.bounds
-            self.widget = pn.widgets.IntInput(label=p.label, value=value, start=lo, end=hi,
-                                              step=p.step, css_classes=cls, **desc)
-        elif isinstance(p, Quantity) and p.allow_None:
-            lo, hi = p.bounds
-            self.widget = pn.widgets.FloatInput(label=_label(p) + " (empty = auto)", value=value,
-                                                start=lo, end=hi, css_classes=cls, **desc)
-        elif isinstance(p, Quantity) and p.log_scale and (p.softbounds or name in LOG_RANGES):
-            self._log = LogSlider(name, p, value)
-            self.widget = self._log.widget
-        elif isinstance(p, Quantity) and p.softbounds:
-            lo, hi = p.softbounds
-            self.widget = pn.widgets.EditableFloatSlider(
-                label=_label(p), start=lo, end=hi, fixed_start=p.bounds[0], fixed_end=p.bounds[1],
-                step=_nice_step(lo, hi), value=value, css_classes=cls)
-        else:
-            lo, hi = p.bounds
-            self.widget = pn.widgets.FloatInput(label=_label(p), value=value, start=lo, end=hi,
-                                                css_classes=cls, **desc)
-        has_desc = "description" in type(self.widget).param
-        self.view = self.widget if has_desc else pn.Row(
-            self.widget, pn.widgets.TooltipIcon(value=doc, width=20, margin=(28, 0, 0, 0)),
-            sizing_mode="stretch_width")
-        # derived figures under the field (numbers and validated choices), shown as escaped text
-        self.extra = pn.pane.HTML("", margin=(-12, 10, 0, 10), styles={"font-size": "0.85em",
-                                                                            "color": "#555"})
-
-    def get(self):
-        return self._log.get() if self._log else self.widget.value
-
-    def set(self, v):
-        if self._log:
-            if v is not None:
-                self._log.set(v)
-        else:
-            self.widget.value = v
-
-    def layout(self):
-        return pn.Column(self.view, self.extra, margin=0, sizing_mode="stretch_width")
-
-
-def _nice_step(lo, hi):
-    span = hi - lo
-    return float(f"{10 ** math.floor(math.log10(span / 200)):.0e}") if span > 0 else 1.0
-
-
-def _sci(v, unit=""):
-    if v is None:
-        return "–"
-    if isinstance(v, (list, tuple)):
-        return ", ".join(_sci(x) for x in v) + (f" {unit}" if unit else "")
-    if isinstance(v, str):
-        return v
-    v = float(v)
-    if not math.isfinite(v):
-        return "–"
-    txt = f"{v:.4g}" if 1e-3 <= abs(v) < 1e5 or v == 0 else f"{v:.3e}"
-    return f"{txt} {unit}".strip()
 
 
 class Dashboard(pn.viewable.Viewer):
@@ -301,10 +94,10 @@ class Dashboard(pn.viewable.Viewer):
         self._then_restart = self._then_url = False
 
         # user-derived text (the link's keys and values, quoted in the errors): escaped HTML only
-        self.notice = _message_pane("warning", "query-notice", safe.message_html(
+        self.notice = message_pane("warning", "query-notice", safe.message_html(
             "The link had problems; those fields use their defaults:", st.errors))
         self.notice.visible = bool(st.errors)
-        self.input_error = _message_pane("danger", "input-error")
+        self.input_error = message_pane("danger", "input-error")
         self.controls = {n: Control(n, getattr(self.scenario, n))
                          for g in GROUPS.values() for n in g}
         for c in self.controls.values():
@@ -781,63 +574,12 @@ class Dashboard(pn.viewable.Viewer):
     # --- card, downloads ---------------------------------------------------------------------
     def _update_card(self):
         # the numbers of the latest result (computed off the loop with its view), in words and
-        # grouped; a status row while a newer change is being computed or when it failed
+        # grouped (app/card.py); a status row while a newer change is computed or when it failed
         sc = self._result_sc or self.scenario
-        s = self._scales
-        groups: dict[str, list] = {"Answer": []}
-        answer = groups["Answer"]
-        if self._computing:
-            answer.append(("status", "status", "computing…"))
-        elif self._error:
-            answer.append(("error", "not computed", self._error))
-        answer += self._answer_rows(sc, s)
-        for title, items in CARD_GROUPS.items():
-            rows = groups.setdefault(title, [])
-            for key, words in items:
-                if key not in s:
-                    continue
-                v = s[key]
-                text = undefined_note(key, v) or _sci(v, SCALES_UNITS.get(key, ""))
-                if key == "gamma_min" and s.get("gamma_min_method"):
-                    text += f" ({s['gamma_min_method']})"
-                rows.append((key, words, text))
-        html = []
-        for title, rows in groups.items():
-            if not rows:
-                continue
-            html.append(f"<tr><th colspan='2'>{safe.text(title)}</th></tr>")
-            html += [f"<tr><td>{safe.text(words)}</td><td class='v' data-key='{safe.text(key)}'>"
-                     f"{safe.text(text)}</td></tr>" for key, words, text in rows]
-        self.card.object = (
-            "<table style='border-collapse:collapse;font-size:0.92em'>" + "".join(html)
-            + "</table><style>td{padding:2px 12px;border-bottom:1px solid #eee}"
-            "th{text-align:left;padding:8px 12px 2px;color:#335}</style>")
-
-    def _answer_rows(self, sc, s) -> list[tuple[str, str, str]]:
-        """P_fail for the selected detection model and dof: the Monte Carlo of this model with
-        its interval as soon as it has trials, else the analytic estimate labelled as such; the
-        verdict says which estimate it used."""
-        model = f"{CHOICE_LABELS['model'].get(sc.model, sc.model)}, {sc.dof} dof"
-        rows = [("target_p_fail", "required P_fail", _sci(sc.target_p_fail))]
-        analytic_text = _sci(s.get("p_fail"))
-        op = getattr(self, "_mc_op", None)
-        if op and op.get("inside"):  # as linkacq.montecarlo.MCResult: failures / inside
-            mc_text = (f"{_sci(op['p_fail'])} [95 %: {_sci(op['ci_low'])} – {_sci(op['ci_high'])}]"
-                       f", {op['failures']} failures in {op['inside']} trials inside the scan"
-                       + (f"; {op['outside']} of {op['trials']} targets outside the scan "
-                          f"({100 * op['p_outside']:.3g} %)" if op["outside"] else ""))
-            rows.insert(0, ("p_fail_mc", f"P_fail, {model}: Monte Carlo so far", mc_text))
-            rows.append(("p_fail", "P_fail, analytic estimate (Eq. 6 at σ up to f_crit, "
-                                   "radial jitter, window-independent)", analytic_text))
-            rows.append(("verdict_mc", "verdict (from the Monte Carlo)", _mc_verdict(op, sc)))
-            rows.append(("verdict", "analytic verdict, and what would meet the requirement",
-                         s.get("verdict", "")))
-        else:
-            rows.insert(0, ("p_fail", f"P_fail, {model}: analytic estimate (Eq. 6 at σ up to "
-                                      "f_crit; the Monte Carlo of this model is "
-                                      f"{self.mc_unavailable or 'running'})", analytic_text))
-            rows.append(("verdict", "verdict (from the analytic estimate)", s.get("verdict", "")))
-        return rows
+        status = ("computing…" if self._computing else None)
+        self.card.object = card.card_html(
+            sc, self._scales, getattr(self, "_mc_op", None), self.mc_unavailable,
+            status=status, error=None if self._computing else (self._error or None))
 
     def _csv(self):
         vd = self._data.get(self.view)
@@ -866,79 +608,6 @@ class Dashboard(pn.viewable.Viewer):
         self._release_document(getattr(session_context, "_document", None))
 
 
-def _mc_verdict(op: dict, sc) -> str:
-    """Whether the Monte Carlo's 95 % interval lies below, above or across the requirement."""
-    req = sc.target_p_fail
-    if op["ci_high"] <= req:
-        return (f"meets the requirement: P_fail ≤ {_sci(op['ci_high'])} (95 % upper bound) ≤ "
-                f"{_sci(req)}")
-    if op["ci_low"] > req:
-        return (f"misses the requirement: P_fail ≥ {_sci(op['ci_low'])} (95 % lower bound) > "
-                f"{_sci(req)}")
-    return (f"not decided yet: the 95 % interval {_sci(op['ci_low'])} – {_sci(op['ci_high'])} "
-            f"contains the requirement {_sci(req)}; more trials decide")
-
-
-def _patch_sweep(plot, vd: curves.ViewData) -> bool:
-    """Show ``vd`` in a live plot of :func:`app.plots.sweep_overlay` × ``mc_overlay`` by
-    updating its Bokeh models' data in place (see :func:`app.plots.sweep_sources`); False (and
-    nothing changed) if the plot does not have the expected layers."""
-    from bokeh.models import Span
-
-    want = plots.sweep_sources(vd)
-    subs = list(plot.subplots.values())
-    if len(subs) != len(want["layers"]) + 2:  # + the MC error bars and points
-        return False
-    todo = []
-    for sp, item in zip(subs, want["layers"]):
-        h = sp.handles
-        if item[0] == "span":
-            if not isinstance(h.get("glyph"), Span):
-                return False
-        elif h.get("source") is None or set(h["source"].data) != set(item[1]):
-            return False
-        todo.append((h, item))
-    for h, item in todo:  # Bokeh sends a property only when its value changes
-        if item[0] == "span":
-            h["glyph"].update(location=item[1], line_alpha=item[2])
-        else:
-            if not _same_columns(h["source"].data, item[1]):
-                h["source"].data = dict(item[1])
-            if item[0] == "scatter":
-                h["glyph"].size = item[2]
-    (x0, x1), (y0, y1) = want["x_range"], want["y_range"]
-    plot.state.x_range.update(start=x0, end=x1)
-    plot.state.y_range.update(start=y0, end=y1)
-    return True
-
-
-def _patch_mc(plot, view: str, points: list[dict]) -> bool:
-    """Show MC points in a live plot of a swept view (its last two layers), in place."""
-    cols = plots.mc_sources(view, points)
-    subs = list(plot.subplots.values())[-2:]
-    srcs = [sp.handles.get("source") for sp in subs]
-    if len(srcs) != 2 or any(s is None or set(s.data) != set(c) for s, c in zip(srcs, cols)):
-        return False
-    for s, c in zip(srcs, cols):
-        if not _same_columns(s.data, c):
-            s.data = c
-    return True
-
-
-def _same_columns(old: dict, new: dict) -> bool:
-    """Whether a data source already holds these columns (NaN equal to NaN)."""
-    for k, v in new.items():
-        a, b = np.asarray(old.get(k, ())), np.asarray(v)
-        if a.shape != b.shape:
-            return False
-        if b.dtype.kind == "f" and a.dtype.kind == "f":
-            if not np.array_equal(a, b, equal_nan=True):
-                return False
-        elif not np.array_equal(a, b):
-            return False
-    return True
-
-
 def create_app() -> pn.viewable.Viewable:
     """A fresh dashboard for the current session (never raises: errors become a notice)."""
     use_local_resources()
@@ -948,7 +617,7 @@ def create_app() -> pn.viewable.Viewable:
         import logging
 
         logging.getLogger("linkacq.app").exception("dashboard failed to start")
-        return _message_pane("danger", "start-error", safe.message_html(
+        return message_pane("danger", "start-error", safe.message_html(
             "The dashboard could not start:", [f"{type(exc).__name__}: {exc}"]), visible=True)
 
 
