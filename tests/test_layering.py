@@ -156,3 +156,26 @@ def test_analytic_modules_stay_small():
     sizes = {p.name: len(p.read_text(encoding="utf-8").splitlines())
              for p in (ROOT / "linkacq" / "analytic").glob("*.py")}
     assert len(sizes) >= 8 and max(sizes.values()) <= 600, sizes
+
+
+#: Modules still over the size limit, each with the issue that restructures it.
+LARGE_MODULES = {"linkacq/montecarlo.py": "issue 14 (linkacq/mc/ package)",
+                 "linkacq/noise.py": "issue 14 (split along its samplers)"}
+#: "No module over ~600 lines" (issue 13 part 7): the declaration of every parameter
+#: (linkacq/scenario.py) is allowed its few lines over.
+MODULE_LINES_MAX = 650
+
+
+def test_no_module_is_over_the_size_limit():
+    """Every module of linkacq/ and app/ has at most MODULE_LINES_MAX lines, except the ones
+    listed with the issue that splits them."""
+    root = pathlib.Path(__file__).resolve().parents[1]
+    over = {}
+    for path in sorted([*root.glob("linkacq/**/*.py"), *root.glob("app/*.py")]):
+        rel = path.relative_to(root).as_posix()
+        n = len(path.read_text(encoding="utf-8").splitlines())
+        if n > MODULE_LINES_MAX and rel not in LARGE_MODULES:
+            over[rel] = n
+    assert not over, over
+    for rel in LARGE_MODULES:  # a listed module that got small leaves the list
+        assert len((root / rel).read_text(encoding="utf-8").splitlines()) > MODULE_LINES_MAX, rel
