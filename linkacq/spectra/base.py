@@ -397,9 +397,11 @@ class Spectrum:
         return json.dumps(self.to_dict())
 
     # -- dunder -------------------------------------------------------------------------------
-    def __add__(self, other: Any) -> SumSpectrum:
+    def __add__(self, other: Any) -> "SumSpectrum":  # noqa: F821 -- defined in .shapes
         if not isinstance(other, Spectrum):
             return NotImplemented
+        from .shapes import SumSpectrum  # the subclass lives with the other shapes
+
         return SumSpectrum([self, other])
 
     def __radd__(self, other: Any) -> Spectrum:
