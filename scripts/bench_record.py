@@ -1,6 +1,7 @@
 """Run one benchmark script and record what it printed, for README's generated table.
 
     python scripts/bench_record.py bench_mc -- --trials 20000
+    python scripts/bench_record.py container-check      # docs/deploy.md's timing table (root)
     python scripts/gen_docs.py          # README's "benchmarks" block from benchmarks/results/
 
 The record (``benchmarks/results/<script>.json``) holds the command, the commit, the date, the
@@ -18,6 +19,8 @@ import sys
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: Scripts outside benchmarks/ that can be recorded: name → path (docs/deploy.md's timings).
+SCRIPTS = {"container-check": "scripts/container-check"}
 
 
 def main(argv=None) -> int:
@@ -27,9 +30,14 @@ def main(argv=None) -> int:
         return 2
     name = argv[0].removesuffix(".py")
     args = argv[2:] if len(argv) > 1 and argv[1] == "--" else argv[1:]
-    script = os.path.join(ROOT, "benchmarks", f"{name}.py")
+    if name in SCRIPTS:  # a check script outside benchmarks/ whose output docs quote
+        script, cmd = os.path.join(ROOT, SCRIPTS[name]), [os.path.join(ROOT, SCRIPTS[name])]
+    else:
+        script = os.path.join(ROOT, "benchmarks", f"{name}.py")
+        cmd = [sys.executable, script]
     if not os.path.isfile(script):
-        print(f"bench_record: no benchmarks/{name}.py", file=sys.stderr)
+        print(f"bench_record: no benchmarks/{name}.py (nor one of {', '.join(SCRIPTS)})",
+              file=sys.stderr)
         return 2
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
                             capture_output=True, text=True).stdout.strip()
@@ -37,14 +45,13 @@ def main(argv=None) -> int:
                                 cwd=ROOT, capture_output=True, text=True).stdout.strip())
     load0 = os.getloadavg()[0]
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, script, *args], cwd=ROOT, capture_output=True,
-                          text=True)
+    proc = subprocess.run([*cmd, *args], cwd=ROOT, capture_output=True, text=True)
     wall = time.monotonic() - t0
     if proc.returncode != 0:
         sys.stderr.write(proc.stdout + proc.stderr)
         print(f"bench_record: {name} exited {proc.returncode}; nothing recorded", file=sys.stderr)
         return proc.returncode
-    record = {"script": f"benchmarks/{name}.py", "args": args, "commit": commit + ("+" if dirty else ""),
+    record = {"script": os.path.relpath(script, ROOT), "args": args, "commit": commit + ("+" if dirty else ""),
               "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
               "cpus": os.cpu_count(), "load_before": round(load0, 2),
               "load_after": round(os.getloadavg()[0], 2), "wall_s": round(wall, 1),

@@ -26,7 +26,7 @@ __all__ = ["BLOCKS", "DOC_FILES", "RUN_DIR", "render_blocks", "stale", "update"]
 #: The committed run the docs quote, relative to the repository root.
 RUN_DIR = "docs/full-run"
 #: Files with generated blocks, relative to the repository root.
-DOC_FILES = ("README.md", "docs/reproduction.md", "docs/full-run/README.md")
+DOC_FILES = ("README.md", "docs/reproduction.md", "docs/full-run/README.md", "docs/deploy.md")
 
 _ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 _BLOCK = re.compile(r"(<!-- generated: ([\w-]+) -->\n)(.*?)(<!-- end generated -->)", re.S)
@@ -147,6 +147,34 @@ def _benchmarks(claims: dict, meta: dict, root: str = "") -> str:
     return "\n".join(lines)
 
 
+def _record(name: str, root: str = "") -> dict | None:
+    path = os.path.join(root or _ROOT, BENCH_DIR, f"{name}.json")
+    if not os.path.isfile(path):
+        return None
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def _deploy_timings(claims: dict, meta: dict, root: str = "") -> str:
+    """docs/deploy.md's timings: the table `scripts/container-check` printed, as recorded."""
+    r = _record("container-check", root)
+    if r is None:
+        return "(not recorded: `sudo python scripts/bench_record.py container-check`)"
+    rows = []
+    out = r["output"]
+    start = next((i for i, line in enumerate(out) if line.startswith("container-check: OK")), None)
+    for line in (out[start + 1:] if start is not None else []):
+        m = re.match(r"^\s+(.+?)\s+([0-9.]+)s$", line)
+        if m:
+            rows.append(f"| {m.group(1)} | {m.group(2)} s |")
+    size = next((line.split("image size ", 1)[1] for line in out if "image size " in line), None)
+    head = (f"Recorded run: `{' '.join([r['script'], *r['args']])}` at {r['commit']}, "
+            f"{r['date']}, {r['cpus']} CPUs, load {r['load_before']} → {r['load_after']}, "
+            f"{r['wall_s']} s in all.")
+    tail = [f"", f"Image size: {size}."] if size else []
+    return "\n".join([head, "", "| step | time |", "|---|---|", *rows, *tail])
+
+
 #: name → function(claims.json, meta.json) → the block's markdown.
 BLOCKS = {
     "full-run-summary": _summary,
@@ -157,6 +185,7 @@ BLOCKS = {
     "readme-full-run": _readme,
     "readme-exact-lim": _readme_exact,
     "benchmarks": _benchmarks,
+    "deploy-timings": _deploy_timings,
 }
 
 
