@@ -95,7 +95,13 @@ def test_quick_fig8_has_the_exact_correlated_lim(quick_run):
     two = t.get(S.exact_lim(2))
     assert two["x"].size >= 5 and np.all(np.isfinite(two["y"])) and two["x"].max() <= 0.25
     one = t.get(S.exact_lim(1))
-    assert one["x"].size >= 1 and abs(one["y"][0] - 0.01198) < 2e-4  # 50 mHz, 4 windows
+    # an independent check of the 50 mHz value (4 windows): the committed full run's Monte Carlo
+    # of the same LIM point (60,000 trials, the engine, not the quadrature) brackets it
+    full = F.Table.from_csv(ROOT / "docs" / "full-run" / "fig8.csv").get(S.lim(1))
+    i = int(np.flatnonzero(np.isclose(full["x"], 0.05))[0])
+    assert one["x"].size >= 1 and np.isclose(one["x"][0], 0.05)
+    assert full["y_lo"][i] <= one["y"][0] <= full["y_hi"][i], (one["y"][0], full["y_lo"][i],
+                                                               full["y_hi"][i])
     text = (out / "report.md").read_text(encoding="utf-8")
     assert "exact/Eq. 6" in text
 
