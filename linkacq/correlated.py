@@ -113,21 +113,26 @@ def _sobol_points(dim, log2_n):
                      for sd in seeds])
 
 
-def _miss_integrand(offsets, radii, chol, u):
-    """Π_i w_i of Genz's separation of variables for the miss region, per offset and point.
+def sov_miss(centres, radius, chol, u):
+    """Π_i w_i of Genz's separation of variables for "every m_i outside (c_i − R_i, c_i + R_i)".
 
     m = L z with z standard normal; given z_<i, m_i = s_i + L_ii z_i must avoid
-    (c − R_i, c + R_i), which has probability w_i = Φ(lo) + Φ(−hi); z_i is drawn from that union
-    of two half-lines by a measure-preserving map of u_i.  Shapes: offsets (P,), u (N, n−1) → (P, N).
+    (c_i − R_i, c_i + R_i), which has probability w_i = Φ(lo) + Φ(−hi); z_i is drawn from that
+    union of two half-lines by a measure-preserving map of u_i.  Shapes: centres (P, n) (or
+    (P, 1), one centre for every dimension), radius scalar or (n,), chol (n, n),
+    u (N, n − 1) → (P, N).  Shared by the correlated windows here and the correlated tracks of
+    :mod:`linkacq.trackcorr`.
     """
-    n = radii.size
-    c = offsets[:, None]
-    z = np.zeros((offsets.size, u.shape[0], n))
-    f = np.ones((offsets.size, u.shape[0]))
+    n = chol.shape[0]
+    centres = np.broadcast_to(np.asarray(centres, dtype=float), (np.shape(centres)[0], n))
+    radius = np.broadcast_to(np.asarray(radius, dtype=float), (n,))
+    z = np.zeros((centres.shape[0], u.shape[0], n))
+    f = np.ones((centres.shape[0], u.shape[0]))
     for i in range(n):
         s_i = z[:, :, :i] @ chol[i, :i]
-        lo = (c - radii[i] - s_i) / chol[i, i]
-        hi = (c + radii[i] - s_i) / chol[i, i]
+        c = centres[:, i:i + 1]
+        lo = (c - radius[i] - s_i) / chol[i, i]
+        hi = (c + radius[i] - s_i) / chol[i, i]
         below, above = ndtr(lo), ndtr(-hi)
         w = below + above
         f *= w
@@ -161,7 +166,7 @@ def _track_miss_qmc(offsets, radii, cov, abseps):
         rows = max(1, _CHUNK_ELEMENTS // (u.shape[1] * n))
         for start in range(0, todo.size, rows):
             idx = todo[start:start + rows]
-            means = np.stack([_miss_integrand(offsets[idx], radii, chol, u_s).mean(axis=1)
+            means = np.stack([sov_miss(offsets[idx][:, None], radii, chol, u_s).mean(axis=1)
                               for u_s in u])  # (scrambles, offsets)
             p[idx] = means.mean(axis=0)
             err[idx] = QMC_ERROR_FACTOR * means.std(axis=0, ddof=1) / np.sqrt(QMC_SCRAMBLES)

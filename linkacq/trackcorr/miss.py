@@ -11,6 +11,8 @@ import threadpoolctl
 from scipy.special import ndtr, ndtri
 from scipy.stats import qmc
 
+from ..correlated import sov_miss as _sov_miss
+
 
 
 
@@ -176,34 +178,6 @@ def _sobol(dim, log2_n, scrambles):
     seeds = np.random.SeedSequence(QMC_SEED).spawn(scrambles)
     return np.stack([qmc.Sobol(dim, scramble=True, rng=np.random.default_rng(sd))
                      .random_base2(log2_n) for sd in seeds])
-
-
-def _sov_miss(centres, radius, chol, u):
-    """Genz's separation of variables for "every j_i outside (c_i − R, c_i + R)".
-
-    centres (P, n) in units of σ; radius scalar or (n,); chol (n, n); u (M, n − 1) →
-    integrand values (P, M).
-    """
-    n = centres.shape[1]
-    radius = np.broadcast_to(np.asarray(radius, dtype=float), (n,))
-    z = np.zeros((centres.shape[0], u.shape[0], n))
-    f = np.ones((centres.shape[0], u.shape[0]))
-    for i in range(n):
-        s_i = z[:, :, :i] @ chol[i, :i]
-        c = centres[:, i:i + 1]
-        lo = (c - radius[i] - s_i) / chol[i, i]
-        hi = (c + radius[i] - s_i) / chol[i, i]
-        below, above = ndtr(lo), ndtr(-hi)
-        w = below + above
-        f *= w
-        if i == n - 1:
-            break
-        v = u[None, :, i] * w
-        with np.errstate(divide="ignore"):
-            z_i = np.where(v < below, ndtri(np.maximum(below - v, 1e-300)),
-                           -ndtri(np.maximum(v - below, 1e-300)))
-        z[:, :, i] = np.where(w > 0, z_i, 0.0)
-    return f
 
 
 def p_miss_qmc(x_t, sigma, detection_radius, pitch, corr, n_tracks, log2_points=QMC_LOG2,
