@@ -567,8 +567,11 @@ class Dashboard(pn.viewable.Viewer):
         n = sum(r["trials"] for r in res)
         if not self.mc_unavailable and self.mc_on.value:
             errs = f" — {self.mc.errors[0]}" if self.mc.errors else ""
+            cov = max((r["covariance_error"] for r in res), default=0.0)
+            approx = (f"; jitter covariance within {cov:.2g} σ² of the exact one"
+                      if cov > 0 else "")
             self.progress_text.object = (f"{done}/{total} batches, {n} trials, "
-                                         f"{len(sweep)} sweep points{errs}")
+                                         f"{len(sweep)} sweep points{approx}{errs}")
         self._update_card()
 
     # --- card, downloads ---------------------------------------------------------------------

@@ -114,10 +114,12 @@ def run_job(path: str, spec: dict, trials: int, seed: int, slot: int | None, epo
     arr = _CANCEL
     cancel = (lambda: arr[slot] != epoch) if (arr is not None and slot is not None) else None
     if cancel is not None and cancel():
-        return {"cancelled": True, "failures": 0, "trials": 0, "outside": 0}
+        return {"cancelled": True, "failures": 0, "trials": 0, "outside": 0,
+                "covariance_error": 0.0}
     res = run(Scenario.from_spec(spec), int(trials), int(seed), executor="serial", cancel=cancel)
     return {"cancelled": bool(getattr(res, "cancelled", False)), "failures": int(res.failures),
-            "trials": int(res.trials), "outside": int(getattr(res, "outside_scan", 0) or 0)}
+            "trials": int(res.trials), "outside": int(getattr(res, "outside_scan", 0) or 0),
+            "covariance_error": float(getattr(res, "covariance_error", 0.0) or 0.0)}
 
 
 def batch_seed(seed: int, spec_json: str, batch: int) -> int:
@@ -145,14 +147,22 @@ class Job:
 
 @dataclass
 class PointCounts:
-    batches: dict = field(default_factory=dict)   # batch index → (failures, trials, outside)
+    #: batch index → (failures, trials, outside, covariance_error [σ²])
+    batches: dict = field(default_factory=dict)
 
     def contiguous(self) -> tuple[int, int, int, int]:
         f = n = o = k = 0
         while k in self.batches:
-            bf, bn, bo = self.batches[k]
+            bf, bn, bo, _ = self.batches[k]
             f, n, o, k = f + bf, n + bn, o + bo, k + 1
         return f, n, o, k
+
+    def covariance_error(self) -> float:
+        """Largest bound on the sampled jitter's covariance error of the contiguous batches."""
+        err, k = 0.0, 0
+        while k in self.batches:
+            err, k = max(err, self.batches[k][3]), k + 1
+        return err
 
 
 class Scheduler:
@@ -468,7 +478,8 @@ class MCSession:
             for (key, s), pc in self.counts.items():
                 if key == job.key and batch_seed(s, key, job.batch) == job.seed:
                     pc.batches[job.batch] = (result["failures"], result["trials"],
-                                             result["outside"])
+                                             result["outside"],
+                                             result.get("covariance_error", 0.0))
                     break
         if seed is not None:
             self._notify()
@@ -490,7 +501,9 @@ class MCSession:
         Per point: ``x``, ``label``, ``batches``; ``trials`` (all trials run), ``outside``
         (targets outside the scan, R > R_max), ``inside`` = trials − outside, ``p_outside`` =
         outside / trials; ``failures``; ``p_fail`` = failures / inside and its Wilson 95 %
-        interval on ``inside`` (``ci_low``, ``ci_high``; NaN while no target was inside).
+        interval on ``inside`` (``ci_low``, ``ci_high``; NaN while no target was inside);
+        ``covariance_error``: the largest bound [σ²] on the covariance error of the jitter the
+        engine sampled (0 for exact sampling, see ``MCResult.covariance_error``).
         """
         out = []
         with self._lock:
@@ -506,7 +519,7 @@ class MCSession:
                 out.append({"x": x, "p_fail": f / inside if inside > 0 else math.nan,
                             "ci_low": lo, "ci_high": hi, "trials": n, "inside": inside,
                             "failures": f, "outside": o, "p_outside": o / n, "batches": k,
-                            "label": label})
+                            "label": label, "covariance_error": pc.covariance_error()})
         return out
 
     def progress(self) -> tuple[int, int]:
