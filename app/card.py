@@ -100,7 +100,7 @@ def answer_rows(sc, s: dict, op: dict | None, mc_unavailable: str | None
     model = f"{CHOICE_LABELS['model'].get(sc.model, sc.model)}, {sc.dof} dof"
     rows = [("target_p_fail", "required P_fail", _sci(sc.target_p_fail))]
     analytic_text = _sci(s.get("p_fail"))
-    if op and op.get("inside"):  # as linkacq.montecarlo.MCResult: failures / inside
+    if op and op.get("inside"):  # as linkacq.mc.MCResult: failures / inside
         mc_text = (f"{_sci(op['p_fail'])} [95 %: {_sci(op['ci_low'])} – {_sci(op['ci_high'])}]"
                    f", {op['failures']} failures in {op['inside']} trials inside the scan"
                    + (f"; {op['outside']} of {op['trials']} targets outside the scan "

@@ -111,7 +111,7 @@ def _worker_main() -> None:
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # stray prints (ours or a library's) go to stderr, never into the replies
     sys.stdout = sys.stderr
-    from linkacq.montecarlo import watch_parent
+    from linkacq.runtime import watch_parent
 
     watch_parent(os.getppid())
     nice = int(os.environ.get("LINKACQ_COMPUTE_NICE", "0") or 0)

@@ -1,4 +1,4 @@
-"""A stand-in for ``linkacq.montecarlo.run`` with the same signature (tests and development).
+"""A stand-in for ``linkacq.mc.run`` with the same signature (tests and development).
 
 Selected with ``LINKACQ_MC=fake``. It does NOT simulate acquisition: in blocks of 1000 trials,
 each block's generator derived from (seed, block), the targets outside the scan are drawn as a
@@ -17,7 +17,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 
-import numpy as np
+from linkacq import runtime
 
 BLOCK = 1000
 
@@ -51,7 +51,7 @@ def run(scenario, trials, seed, *, executor="serial", workers=None, progress=Non
         if started is not None and b == 0:
             open(started, "w").close()
         n = min(BLOCK, trials - done)
-        rng = np.random.default_rng(np.random.SeedSequence([int(seed), b]))
+        rng = runtime.generator(int(seed), b, mix=runtime.ENTROPY)  # SeedSequence([seed, b])
         out = int(rng.binomial(n, p_out))
         failures += int(rng.binomial(n - out, p))
         outside += out

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from linkacq import analytic, noise
+from linkacq import analytic, noise, runtime
 from linkacq.scan import Spiral, beam_position
 from linkacq.scenario import Scenario
 
@@ -25,7 +25,7 @@ def _jitter(sc: Scenario, n: int, dt: float, rng: np.random.Generator) -> np.nda
 
 def realisation(sc: Scenario, seed: int = 0, max_points: int = 60_000) -> dict:
     """Spiral, jittered beam path, a target drawn from N(0, σ_uc²) and the windows near it."""
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x6E0]))
+    rng = runtime.generator(int(seed), 0x6E0, mix=runtime.ENTROPY)  # SeedSequence([seed, 0x6E0])
     spiral = Spiral.from_scenario(sc)
     duration = spiral.t_end
     n = int(max_points)

@@ -7,16 +7,19 @@
   hands free workers to sessions round-robin, so several sessions share the machine fairly.
 * Cancellation: a restart or a closed session drops its queued jobs at once, cancels futures
   that have not started, and flips the session's slot in a shared-memory array that running jobs
-  poll between Monte Carlo blocks (``montecarlo.run(..., cancel=...)``), so stale work stops
+  poll between Monte Carlo blocks (``mc.run(..., cancel=...)``), so stale work stops
   within one block.
 * Reproducibility: the seed of batch b of a point is derived from (MC seed, point scenario, b)
-  with numpy SeedSequence, and a point's displayed counts are the sum of its *contiguous*
+  with numpy SeedSequence (:func:`linkacq.runtime.derived_seed`), and a point's displayed counts are the sum of its *contiguous*
   completed batches 0..k−1 — the same share link and seed show the same points.
 
 ``LINKACQ_MC`` selects the run function as ``module:function`` (default
-``linkacq.montecarlo:run``; ``fake`` = :func:`app.fakemc.run`, a stand-in for tests).
+``linkacq.mc:run``; ``fake`` = :func:`app.fakemc.run`, a stand-in for tests).
 ``LINKACQ_DASK`` (set by ``linkacq serve --dask ADDR``) runs the jobs on a Dask cluster instead
-of the local pool (queued jobs are still cancelled at once; running ones finish their batch).
+of the local pool (queued jobs are still cancelled at once; running ones finish their batch); its
+client comes from :func:`linkacq.runtime.make_executor` (connect timeout, worker versions
+checked).  The local pool comes from :func:`linkacq.runtime.process_pool`, the one builder of
+worker pools (workers exit with the server process).
 """
 
 from __future__ import annotations
@@ -30,17 +33,15 @@ import queue
 import threading
 import time
 import weakref
-import zlib
 from collections import deque
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable
 
-import numpy as np
+from linkacq import runtime
+from linkacq.mc.results import wilson_interval
 
-from linkacq.montecarlo import wilson_interval
-
-DEFAULT_RUN = "linkacq.montecarlo:run"
+DEFAULT_RUN = "linkacq.mc:run"
 N_SLOTS = 4096
 #: Trials of the first batch of every point (one MC block): first points appear quickly.
 FIRST_BATCH = 1000
@@ -54,13 +55,15 @@ _CANCEL = None  # shared-memory epochs, one per session slot (set in workers by 
 #: function's module: the first Monte Carlo points then cost no imports (~0.5–0.8 s). Done in
 #: the worker's initializer because the fork server's preload list applies only to a fork server
 #: that this process has not started yet: once another pool (e.g. a
-#: ``linkacq.montecarlo.ProcessExecutor``) started it, ``set_forkserver_preload`` is ignored.
+#: ``linkacq.runtime.ProcessExecutor``) started it, ``set_forkserver_preload`` is ignored.
 WORKER_PRELOAD = ("numpy", "scipy.special", "linkacq.scenario", "linkacq.spectra",
-                  "linkacq.analytic", "linkacq.noise", "linkacq.montecarlo")
+                  "linkacq.analytic", "linkacq.noise", "linkacq.mc")
 
 
-def _init_worker(arr, nice: int = 0, owner_pid: int | None = None,
-                 preload: tuple[str, ...] = ()) -> None:
+def _init_worker(arr, nice: int = 0, preload: tuple[str, ...] = ()) -> None:
+    """Pool-worker start-up (after :func:`linkacq.runtime.watch_parent`, which
+    :func:`~linkacq.runtime.process_pool` starts): the cancel array, the preloaded modules and
+    the nice level."""
     global _CANCEL
     _CANCEL = arr
     for name in preload:
@@ -68,10 +71,6 @@ def _init_worker(arr, nice: int = 0, owner_pid: int | None = None,
             importlib.import_module(name)
         except Exception:  # an unavailable run module is reported by the job itself
             pass
-    if owner_pid is not None:  # a killed server leaves no workers behind
-        from linkacq.montecarlo import watch_parent
-
-        watch_parent(owner_pid)
     if nice:
         try:  # MC workers yield the CPU to the server process: the UI stays responsive
             os.nice(nice)
@@ -124,9 +123,9 @@ def run_job(path: str, spec: dict, trials: int, seed: int, slot: int | None, epo
 
 def batch_seed(seed: int, spec_json: str, batch: int) -> int:
     """Seed of one batch: SeedSequence of (MC seed, point scenario, batch index) → 63-bit int."""
-    ss = np.random.SeedSequence([int(seed), zlib.crc32(spec_json.encode()), int(batch)])
-    a, b = ss.generate_state(2, np.uint32)
-    return int((int(a) << 31) ^ int(b))
+    # SeedSequence([seed, crc32(spec), batch]), two uint32 words folded: the batches' seeds
+    return runtime.derived_seed(int(seed), spec_json, int(batch), mix=runtime.ENTROPY,
+                                form="63-fold")
 
 
 def wilson(failures: int, trials: int) -> tuple[float, float]:
@@ -183,6 +182,7 @@ class Scheduler:
         self._events: queue.SimpleQueue = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
         self._cancel_arr = None
+        self._dask = None  # the Dask executor whose client runs the jobs (LINKACQ_DASK)
         self.completed_jobs = 0
         self._pool_owned = False
         self._stale: dict[Future, float] = {}  # cancelled running job → when to kill it
@@ -196,15 +196,18 @@ class Scheduler:
                 self._cancel_arr = mp.RawArray("q", N_SLOTS)
                 _init_worker(self._cancel_arr)  # same-process executors (threads)
             elif os.environ.get("LINKACQ_DASK"):
-                from distributed import Client
-
-                self._executor = Client(os.environ["LINKACQ_DASK"]).get_executor()
+                addr = os.environ["LINKACQ_DASK"]
+                dask = runtime.make_executor(addr)
+                if not hasattr(dask, "futures"):
+                    dask.close()
+                    raise ValueError(f"LINKACQ_DASK = {addr!r} is not a Dask scheduler address "
+                                     "(tcp://host:port)")
+                self._dask, self._executor = dask, dask.futures()
                 self._cancel_arr = None
             else:
-                ctx = mp.get_context("forkserver")
                 # shared by the fork server's children if it is not running yet; the workers'
                 # initializer imports them anyway (see WORKER_PRELOAD)
-                ctx.set_forkserver_preload([*WORKER_PRELOAD, "app.scheduler"])
+                ctx = runtime.pool_context([*WORKER_PRELOAD, "app.scheduler"])
                 self._cancel_arr = ctx.RawArray("q", N_SLOTS)
                 self._executor = self._new_pool()
             self._thread = threading.Thread(target=self._loop, name="linkacq-mc-dispatch",
@@ -213,11 +216,11 @@ class Scheduler:
         return self._executor
 
     def _new_pool(self) -> ProcessPoolExecutor:
-        ctx = mp.get_context("forkserver")
         self._pool_owned = True  # our own processes: a stale job may be killed with its worker
         preload = (*WORKER_PRELOAD, self.run_path.partition(":")[0])
-        return ProcessPoolExecutor(self.max_workers, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(self._cancel_arr, 10, os.getpid(), preload))
+        return runtime.process_pool(self.max_workers, initializer=_init_worker,
+                                    initargs=(self._cancel_arr, 10, preload),
+                                    preload=[*WORKER_PRELOAD, "app.scheduler"])
 
     def _kill_stale(self) -> None:
         """Restart the pool if a cancelled job is still running past its grace time.
@@ -374,6 +377,9 @@ class Scheduler:
                     except Exception:
                         pass
             ex.shutdown(wait=False, cancel_futures=True)
+        dask, self._dask = self._dask, None
+        if dask is not None:
+            dask.close()
 
 
 class MCSession:

@@ -39,7 +39,7 @@ import numpy as np
 from scipy.special import ndtr, ndtri
 from scipy.stats import multivariate_normal, qmc
 
-from . import analytic
+from . import analytic, runtime
 from .noise import window_mean_covariance
 
 __all__ = ["lim_window_covariance", "lim_window_radii", "lim_p_fail"]
@@ -102,15 +102,15 @@ def _track_miss(offsets, radii, dist):
         hi = np.where(pattern, np.inf, offsets[:, None] - radii)
         # exact (no draw) in one or two dimensions; a fixed generator should it ever be used
         # in more
-        total += np.atleast_1d(dist.cdf(hi, lower_limit=lo, rng=np.random.default_rng(QMC_SEED)))
+        total += np.atleast_1d(dist.cdf(hi, lower_limit=lo, rng=runtime.generator(QMC_SEED)))
     return np.clip(total, 0.0, 1.0)
 
 
 def _sobol_points(dim, log2_n):
     """QMC_SCRAMBLES scrambled Sobol sets of 2^log2_n points in [0, 1)^dim, fixed seed."""
-    seeds = np.random.SeedSequence(QMC_SEED).spawn(QMC_SCRAMBLES)
-    return np.stack([qmc.Sobol(dim, scramble=True, rng=np.random.default_rng(sd)).random_base2(log2_n)
-                     for sd in seeds])
+    # scramble i: SeedSequence(QMC_SEED, spawn_key=(i,)) = SeedSequence(QMC_SEED).spawn(...)[i]
+    return np.stack([qmc.Sobol(dim, scramble=True, rng=runtime.generator(QMC_SEED, i))
+                     .random_base2(log2_n) for i in range(QMC_SCRAMBLES)])
 
 
 def sov_miss(centres, radius, chol, u):

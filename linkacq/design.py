@@ -188,7 +188,7 @@ def optimise(sc: Scenario, target: float | None = None, free=FREE, objective: st
     :func:`default_bounds`), checked by ``mc_trials`` Monte Carlo trials (0: no check).
 
     ``mc_run(scenario, trials, seed)`` → an object with ``p_fail`` and ``ci95`` (default
-    :func:`linkacq.montecarlo.run`, serial).  ``n_grid`` points per searched log axis and
+    :func:`linkacq.mc.run`, serial).  ``n_grid`` points per searched log axis and
     ``refinements`` finer grids around the best cell (fewer for a quick answer).
     """
     target = float(sc.target_p_fail if target is None else target)
@@ -231,9 +231,9 @@ def optimise(sc: Scenario, target: float | None = None, free=FREE, objective: st
 
 
 def _mc_serial(sc, trials, seed):
-    from . import montecarlo
+    from .mc import engine
 
-    return montecarlo.run(sc, trials, seed, executor="serial")
+    return engine.run(sc, trials, seed, executor="serial")
 
 
 def _verdict(r: DesignResult, target: float) -> str:

@@ -1,14 +1,19 @@
-"""Executors for :func:`linkacq.montecarlo.run` named by a string: serial, process pool, Dask.
+"""Dask executors for :func:`linkacq.mc.run` (and every runner of :mod:`linkacq.runtime`).
 
     with make_executor("tcp://scheduler:8786") as ex:
-        res = montecarlo.run(scenario, 1_000_000, seed=1, executor=ex)
+        res = mc.run(scenario, 1_000_000, seed=1, executor=ex)
+
+:func:`make_executor` is :func:`linkacq.runtime.make_executor`, the one factory of executors;
+this module holds its Dask part: :class:`DaskExecutor`, :func:`connect` (a client with its
+connect timeout and worker-version check: also the dashboard's, see ``app/scheduler.py``) and
+:func:`local_cluster`.
 
 Specs
 -----
 ``"serial"``
-    This process (:class:`linkacq.montecarlo.SerialExecutor`).
+    This process (:class:`linkacq.runtime.SerialExecutor`).
 ``"process"``
-    A local process pool of ``workers`` processes (:class:`linkacq.montecarlo.ProcessExecutor`).
+    A local process pool of ``workers`` processes (:class:`linkacq.runtime.ProcessExecutor`).
 ``"local"`` or ``"dask://local"``
     A fresh ``distributed.LocalCluster`` of ``workers`` worker processes (one thread each, no
     dashboard), closed with the executor.
@@ -18,7 +23,7 @@ Specs
 Dask is an optional extra (``pip install "linkacq[dask]"``) and is imported only for the Dask
 specs.  Work is shipped as the Monte Carlo's own blocks of ``BLOCK_TRIALS`` trials (optionally
 several consecutive blocks per Dask task); each block is seeded from (seed, block index) and the
-counts are reduced in block order by :func:`~linkacq.montecarlo.run`, so (scenario, trials, seed)
+counts are reduced in block order by :func:`~linkacq.mc.run`, so (scenario, trials, seed)
 gives identical counts on every executor, local or distributed (docs/conventions.md,
 "Reproducibility").  Workers of a remote cluster must run the same linkacq and numpy versions as
 the client (the random streams depend on both); :class:`DaskExecutor` checks that on connect.
@@ -30,9 +35,11 @@ import re
 from collections import deque
 from typing import Callable, Iterable, Iterator
 
-from . import montecarlo
+from . import runtime
+from .runtime import make_executor
 
-__all__ = ["DaskExecutor", "DEFAULT_CONNECT_TIMEOUT_S", "make_executor", "parse_spec"]
+__all__ = ["DaskExecutor", "DEFAULT_CONNECT_TIMEOUT_S", "connect", "local_cluster",
+           "make_executor", "parse_spec"]
 
 #: Seconds to wait for a remote scheduler (and for its first worker) before giving up.
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
@@ -98,15 +105,6 @@ class _Managed:
 
     def __exit__(self, *exc):
         self.close()
-
-
-class _SerialExecutor(_Managed, montecarlo.SerialExecutor):
-    spec = "serial"
-    workers = 1
-
-
-class _ProcessExecutor(montecarlo.ProcessExecutor):
-    spec = "process"
 
 
 class DaskExecutor(_Managed):
@@ -176,6 +174,10 @@ class DaskExecutor(_Managed):
             for f in pending:
                 f.cancel()
 
+    def futures(self):
+        """A :class:`concurrent.futures.Executor` on the same client (``submit`` → Future)."""
+        return self.client.get_executor()
+
     def close(self) -> None:
         if self.owns_client:
             self.client.close()
@@ -202,58 +204,27 @@ def _check_environment(client) -> None:
             "same linkacq and numpy versions on every worker")
 
 
-def make_executor(spec: str = "process", workers: int | None = None, *,
-                  timeout: float = DEFAULT_CONNECT_TIMEOUT_S, blocks_per_task: int = 1,
-                  check_versions: bool = True):
-    """An executor for :func:`linkacq.montecarlo.run` from a spec string; a context manager.
-
-    Parameters
-    ----------
-    spec : str
-        ``"serial"``, ``"process"``, ``"local"`` / ``"dask://local"`` or ``"tcp://host:port"``
-        (see the module docstring).
-    workers : int, optional
-        Processes of the local pool or LocalCluster (default ``os.cpu_count()``); ignored for
-        ``"serial"`` and for a remote scheduler (its workers are what they are).
-    timeout : float, optional
-        Seconds to wait for a remote scheduler and for at least one of its workers.
-    blocks_per_task : int, optional
-        Consecutive blocks per Dask task (Dask specs only; never changes the counts).
-    check_versions : bool, optional
-        Refuse Dask workers whose linkacq or numpy version differs from this process's.
-
-    Returns
-    -------
-    executor
-        An object with ``imap(fn, tasks)``, ``close()``, ``spec``, ``workers`` and the
-        context-manager protocol; pass it as ``executor=`` to as many runs as you like.
-
-    Raises
-    ------
-    ValueError
-        Malformed spec, bad ``workers``, Dask not installed, scheduler unreachable within
-        ``timeout``, no worker within ``timeout``, or mismatched worker environments.
-    """
-    kind, address = parse_spec(spec)
-    if kind == "serial":
-        return _SerialExecutor()
-    n = montecarlo._check_workers(workers) if kind != "remote" else None
-    if kind == "process":
-        return _ProcessExecutor(n)
-    if not (isinstance(timeout, (int, float)) and timeout > 0):
-        raise ValueError(f"timeout = {timeout!r} is out of range: must be > 0 s")
+def local_cluster(workers: int, *, blocks_per_task: int = 1) -> DaskExecutor:
+    """A :class:`DaskExecutor` on a fresh ``LocalCluster`` of ``workers`` processes (one thread
+    and one BLAS thread each, no dashboard), closed with the executor."""
     distributed = _import_distributed()
-    if kind == "local":
-        blas = {k: "1" for k in montecarlo._BLAS_THREAD_VARS}  # the workers fill the cores
-        cluster = distributed.LocalCluster(n_workers=n, processes=True, threads_per_worker=1,
-                                           dashboard_address=None, env=blas)
-        try:
-            client = distributed.Client(cluster)
-            ex = DaskExecutor(client, cluster=cluster, blocks_per_task=blocks_per_task)
-        except BaseException:
-            cluster.close()
-            raise
-        return ex
+    blas = {k: "1" for k in runtime.BLAS_THREAD_VARS}  # the workers fill the cores
+    cluster = distributed.LocalCluster(n_workers=workers, processes=True, threads_per_worker=1,
+                                       dashboard_address=None, env=blas)
+    try:
+        client = distributed.Client(cluster)
+        return DaskExecutor(client, cluster=cluster, blocks_per_task=blocks_per_task)
+    except BaseException:
+        cluster.close()
+        raise
+
+
+def connect(address: str, *, timeout: float = DEFAULT_CONNECT_TIMEOUT_S,
+            check_versions: bool = True):
+    """A ``distributed.Client`` of the Dask scheduler at ``address``, with at least one worker
+    within ``timeout`` seconds and (``check_versions``) workers running this process's linkacq
+    and numpy versions; else ValueError naming what is wrong."""
+    distributed = _import_distributed()
     try:
         client = distributed.Client(address, timeout=timeout)
     except (OSError, TimeoutError) as exc:
@@ -267,7 +238,7 @@ def make_executor(spec: str = "process", workers: int | None = None, *,
                              f"{timeout:g} s)") from None
         if check_versions:
             _check_environment(client)
-        return DaskExecutor(client, blocks_per_task=blocks_per_task)
+        return client
     except BaseException:
         client.close()
         raise

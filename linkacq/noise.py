@@ -707,6 +707,22 @@ class JitterSampler:
         and :meth:`kernel_weights` reproduce :meth:`sample` exactly."""
         return self._band_cov is not None and not self._ou
 
+    # (public views of the decomposition, read by linkacq.mc: issue 14 "Structure")
+    @property
+    def has_band(self) -> bool:
+        """Whether the process has a band-limited (non-OU) part."""
+        return self._band_cov is not None
+
+    @property
+    def nyquist_lattice(self) -> bool:
+        """Whether the band-limited part is drawn on the exact BLWGN Nyquist lattice."""
+        return self._nyq is not None
+
+    @property
+    def ou_components(self) -> Tuple[Tuple[float, float], ...]:
+        """The Ornstein–Uhlenbeck (Lorentzian) parts as (σ [µrad], λ = 2π f_r [1/s])."""
+        return tuple(self._ou)
+
     def lattice_flat(self, n: Any, rng: np.random.Generator, *, by_phase: bool = True
                      ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint lattice values ``x(t_r + kΔ)``, ``k = 0 … n_r − 1``, of independent rows

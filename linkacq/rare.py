@@ -16,13 +16,13 @@ set of radii that fail is the complement of a union of intervals, so
 is exact in closed form (Rayleigh survival exp(−r²/2σ_uc²) at the interval ends).  The
 estimate is the mean of Y over draws of (φ, m).  Unbiased by the tower property:
 E[Y] = E[E[1{fail} | φ, m]] = P(fail | r <= R_max), the same normalisation as
-:attr:`linkacq.montecarlo.MCResult.p_fail` (targets outside the scan counted apart).
+:attr:`linkacq.mc.MCResult.p_fail` (targets outside the scan counted apart).
 
 Several (``DRAWS_PER_ANGLE``) jitter vectors share one φ (one covariance, one Cholesky
 factor): every Y is still distributed as above, so the mean stays unbiased; the interval uses
 the cluster (per-angle group) variance, groups being independent.
 
-Model note (semantics vs :mod:`linkacq.montecarlo`)
+Model note (semantics vs :mod:`linkacq.mc`)
 ---------------------------------------------------
 The plain engine aligns the LIM windows on the *exact* closest approach of the nominal spiral
 to the target (Newton on the distance) and takes x as the signed Euclidean distance.  For a
@@ -32,24 +32,27 @@ differs from the radial offset by ≈ x (a/r)²/2.  For BR (a = 21.5 µrad, |x| 
 δt ≈ 0.04 s = 0.04 T_int, shifting every window of a passage together (the same for all its
 windows, hence nearly the same window means), and the offset differs by < 0.1 µrad.  This
 estimator therefore targets the polar-angle-aligned LIM, the engine's model up to these
-shifts; the agreement is checked against :func:`linkacq.montecarlo.run` in tests/test_rare.py.
+shifts; the agreement is checked against :func:`linkacq.mc.run` in tests/test_rare.py.
 
 Reproducibility (docs/conventions.md)
 --------------------------------
-Trials come in blocks of :data:`linkacq.montecarlo.BLOCK_TRIALS`; block b draws from
-``default_rng(SeedSequence(seed, spawn_key=(b,)))``; per-group sums are concatenated in block
+Trials come in blocks of :data:`linkacq.runtime.BLOCK_TRIALS`; block b draws from
+:func:`linkacq.runtime.block_rng` = ``default_rng(SeedSequence(seed, spawn_key=(b,)))``; per-group sums are concatenated in block
 order, so (scenario, trials, seed) gives the identical estimate on any executor / worker count.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import analytic, detection, montecarlo, noise
+from . import analytic, detection, noise, runtime
+from .mc.plan import scenario_of
+from .runtime import BLOCK_TRIALS, block_rng, check_run_args, deterministic_blas, is_cancelled
 from .scan import Spiral
 
 __all__ = ["DRAWS_PER_ANGLE", "RareBlock", "RareResult", "conditional_lim", "check_supported",
@@ -99,7 +102,7 @@ class RareResult:
     elapsed_s: float = 0.0
     cancelled: bool = False
     requested_trials: int = 0
-    block_trials: int = montecarlo.BLOCK_TRIALS
+    block_trials: int = BLOCK_TRIALS
     draws_per_angle: int = DRAWS_PER_ANGLE
     _sums: list = field(default_factory=list, repr=False)
     _sizes: list = field(default_factory=list, repr=False)
@@ -300,16 +303,16 @@ def _conditional_fail(lay: _Layout, rho: np.ndarray, means: np.ndarray, win_ok: 
     return np.maximum(gaps + np.maximum(tail, 0.0), 0.0) / (1.0 - s_max)
 
 
-@montecarlo.deterministic_blas
+@deterministic_blas
 def simulate_block(scenario, block_index: int, n_trials: int, seed: int,
                    draws_per_angle: int = DRAWS_PER_ANGLE) -> RareBlock:
     """Block ``block_index`` of a conditional run: a pure function of its arguments."""
-    sc = montecarlo._scenario_of(scenario)
+    sc = scenario_of(scenario)
     from . import cost
 
     cost.check_mc(sc, n_trials, estimator="conditional")
     lay = _layout_cached(sc)
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(block_index),)))
+    rng = block_rng(seed, block_index)
     m = int(draws_per_angle)
     n_ang = -(-int(n_trials) // m)
     sizes = np.full(n_ang, m, dtype=np.int64)
@@ -382,13 +385,13 @@ def conditional_lim(scenario, trials: int, seed: int = 0, *, executor=None, work
     -------
     RareResult
     """
-    montecarlo._check_run_args(trials, seed)
+    check_run_args(trials, seed)
     trials, seed = int(trials), int(seed)
     if isinstance(draws_per_angle, bool) or not isinstance(draws_per_angle, (int, np.integer)) \
             or draws_per_angle < 1:
         raise ValueError(f"draws_per_angle = {draws_per_angle!r} is out of range: must be an "
                          "integer >= 1")
-    sc = montecarlo._scenario_of(scenario)
+    sc = scenario_of(scenario)
     check_supported(sc)
     from . import cost
 
@@ -398,33 +401,25 @@ def conditional_lim(scenario, trials: int, seed: int = 0, *, executor=None, work
     result = RareResult(trials=0, seed=seed, scenario=spec, requested_trials=trials,
                         draws_per_angle=int(draws_per_angle),
                         p_outside=lay.p_outside)
-    n_blocks = -(-trials // montecarlo.BLOCK_TRIALS)
+    n_blocks = -(-trials // BLOCK_TRIALS)
     if executor is None:
         executor = "process"
-    ex, owned = montecarlo.resolve_executor(executor, workers, n_blocks)
 
-    def tasks():
-        for b in range(n_blocks):
-            if montecarlo._is_cancelled(cancel):
-                return
-            yield (spec, b, min(montecarlo.BLOCK_TRIALS, trials - b * montecarlo.BLOCK_TRIALS),
-                   seed, int(draws_per_angle))
+    def task(b):
+        return (spec, b, min(BLOCK_TRIALS, trials - b * BLOCK_TRIALS), seed, int(draws_per_angle))
 
+    blocks = runtime.run_blocks(simulate_block, task, n_blocks, executor=executor,
+                                workers=workers, cancel=cancel)
     t0 = time.perf_counter()
-    gen = ex.imap(simulate_block, tasks())
-    try:
-        for blk in gen:
+    with contextlib.closing(blocks):
+        for blk in blocks:
             result._add(blk)
             result.elapsed_s = time.perf_counter() - t0
             if progress is not None:
                 result._finish()
                 progress(result.trials, trials, result)
-            if montecarlo._is_cancelled(cancel):
+            if is_cancelled(cancel):
                 break
-    finally:
-        gen.close()
-        if owned:
-            ex.close()
     result._finish()
     result.elapsed_s = time.perf_counter() - t0
     result.cancelled = result.trials < trials

@@ -10,7 +10,7 @@ docs/conventions.md directly:
 * LIM — for every track, the nominal closest approach found by brute force on the fine grid
   (parabolic refinement), window means of the fine radial series.
 
-It shares with :mod:`linkacq.montecarlo` only the thresholds (:mod:`linkacq.detection`), the
+It shares with :mod:`linkacq.mc` only the thresholds (:mod:`linkacq.detection`), the
 block seeding and the order of the first draws of each block (target positions, window
 phases), so both simulators see the *same targets* — a paired comparison.  The beam angle θ(t)
 comes from a numerically integrated table, not from :mod:`linkacq.scan`.
@@ -29,8 +29,9 @@ import time
 import numpy as np
 
 from . import analytic, detection
-from .montecarlo import (BLOCK_TRIALS, HIST_BINS, RAW_TIMES_MAX_TRIALS, BlockCounts, MCResult,
-                         _check_run_args, _scenario_of)
+from .mc.plan import scenario_of
+from .mc.results import HIST_BINS, RAW_TIMES_MAX_TRIALS, BlockCounts, MCResult
+from .runtime import BLOCK_TRIALS, block_rng, check_run_args
 
 __all__ = ["ReferenceSimulator", "run_reference", "simulate_reference_block"]
 
@@ -58,7 +59,7 @@ class ReferenceSimulator:
     """
 
     def __init__(self, scenario, dt: float | None = None):
-        sc = _scenario_of(scenario)
+        sc = scenario_of(scenario)
         self.scenario = sc
         self.thr = detection.detection_thresholds(sc)
         self.spectrum = sc.spectrum()
@@ -200,9 +201,9 @@ def _simulator(spec_json: str) -> ReferenceSimulator:
 
 def simulate_reference_block(scenario, block_index: int, n_trials: int, seed: int) -> BlockCounts:
     """One block of the reference simulation (same seeding and target draws as the engine)."""
-    sc = _scenario_of(scenario)
+    sc = scenario_of(scenario)
     sim = _simulator(json.dumps(sc.to_spec(), sort_keys=True))
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(block_index),)))
+    rng = block_rng(seed, block_index)
     p0 = rng.standard_normal((n_trials, 2)) * sc.sigma_uc
     u = rng.random(n_trials)
     inside = np.hypot(p0[:, 0], p0[:, 1]) <= sc.r_max
@@ -222,8 +223,8 @@ def simulate_reference_block(scenario, block_index: int, n_trials: int, seed: in
 
 def run_reference(scenario, trials: int, seed: int = 0, *, progress=None) -> MCResult:
     """Reference (whole-scan) estimate of P_fail, serially, as an :class:`MCResult`."""
-    _check_run_args(trials, seed)
-    sc = _scenario_of(scenario)
+    check_run_args(trials, seed)
+    sc = scenario_of(scenario)
     sim = _simulator(json.dumps(sc.to_spec(), sort_keys=True))
     keep = trials <= RAW_TIMES_MAX_TRIALS
     res = MCResult(trials=0, failures=0, outside_scan=0, detected=0, seed=int(seed),
@@ -233,7 +234,7 @@ def run_reference(scenario, trials: int, seed: int = 0, *, progress=None) -> MCR
     t0 = time.perf_counter()
     for b in range(-(-trials // BLOCK_TRIALS)):
         n = min(BLOCK_TRIALS, trials - b * BLOCK_TRIALS)
-        res._add(simulate_reference_block(sc, b, n, seed), keep)
+        res.add(simulate_reference_block(sc, b, n, seed), keep)
         if progress is not None:
             progress(res.trials, trials, res)
     res.elapsed_s = time.perf_counter() - t0

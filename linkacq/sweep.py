@@ -23,7 +23,7 @@ Columns (one row per grid point, the first axis outermost)
   ``analytic_p_fail_window_asymptote`` (uncorrelated windows, Sec. 4.2/5.3),
   ``rho_T_rev`` and ``analytic_p_fail_track_correlated`` = P_uc [1 − ρ(T_rev)] (Sec. 4.1, an
   approximation only, erratum 8; empty without jitter);
-* Monte Carlo (:func:`linkacq.montecarlo.run`, empty when ``trials = 0``): ``seed`` (the
+* Monte Carlo (:func:`linkacq.mc.run`, empty when ``trials = 0``): ``seed`` (the
   point's), ``trials``, ``failures``, ``outside_scan``, ``p_fail``, ``ci95_lo``, ``ci95_hi``
   (Wilson 95 %).
 
@@ -31,11 +31,12 @@ Seeds (the reproducibility rule)
 --------------------------------
 The point at grid indices ``(i,)`` (one axis) or ``(i, j)`` (two axes) runs with seed
 :func:`point_seed` ``(seed, (i, j))`` = the first 63 bits of
-``SeedSequence(seed, spawn_key=(i, j)).generate_state(1, uint64)``.  So a point's counts depend
+``SeedSequence(seed, spawn_key=(i, j)).generate_state(1, uint64)`` (the one rule,
+:func:`linkacq.runtime.derived_seed`).  So a point's counts depend
 only on its scenario, ``trials``, ``seed`` and its grid indices — not on the executor, the
 number of workers, the other points' values or how many values follow on either axis: appending
 values to an axis leaves every existing row unchanged, and
-``montecarlo.run(res.scenario_at(k), trials, res.rows[k]["seed"])`` reproduces row k alone.
+``mc.run(res.scenario_at(k), trials, res.rows[k]["seed"])`` reproduces row k alone.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from . import analytic, montecarlo
+from . import analytic, runtime
+from .mc import engine
 from .scenario import Choice, Count, Quantity, Scenario, ScenarioError, parameter_names
 
 __all__ = [
@@ -57,6 +59,7 @@ __all__ = [
     "MC_COLUMNS",
     "Axis",
     "SweepResult",
+    "make_axis",
     "point_seed",
     "read_csv",
     "read_json",
@@ -135,10 +138,8 @@ def resolve_parameter(name: str) -> str:
 
 def point_seed(seed: int, index: Sequence[int]) -> int:
     """Seed of the sweep point at grid indices ``index`` (see the module docstring)."""
-    montecarlo._check_run_args(1, seed)
-    key = tuple(int(i) for i in index)
-    state = np.random.SeedSequence(int(seed), spawn_key=key).generate_state(1, dtype=np.uint64)
-    return int(state[0]) >> 1
+    runtime.check_run_args(1, seed)
+    return runtime.derived_seed(int(seed), *(int(i) for i in index), form="63")
 
 
 @dataclass(frozen=True)
@@ -162,7 +163,9 @@ class Axis:
                 "symbol": self.symbol, "values": list(self.values)}
 
 
-def _axis(name, values) -> Axis:
+def make_axis(name, values) -> Axis:
+    """An :class:`Axis` of parameter ``name`` (a name, CLI flag or alias) and its values,
+    validated (ValueError naming the parameter)."""
     pname = resolve_parameter(name)
     p = Scenario.param[pname]
     try:
@@ -272,7 +275,7 @@ class SweepResult:
             "trials": self.trials,
             "seed": self.seed,
             "seed_rule": SEED_RULE,
-            "block_trials": montecarlo.BLOCK_TRIALS,
+            "block_trials": runtime.BLOCK_TRIALS,
             "notes": list(self.notes),
             "executor": self.executor,
             "elapsed_s": self.elapsed_s,
@@ -378,14 +381,14 @@ def run(base, axes, trials: int = 0, seed: int = 0, *, executor="process", worke
     """
     if not isinstance(base, Scenario):
         base = Scenario.from_spec(base)
-    axes = [a if isinstance(a, Axis) else _axis(*a) for a in axes]
+    axes = [a if isinstance(a, Axis) else make_axis(*a) for a in axes]
     if not 1 <= len(axes) <= 2:
         raise ValueError(f"a sweep has one or two axes, got {len(axes)}")
     if len(axes) == 2 and axes[0].name == axes[1].name:
         raise ValueError(f"both sweep axes vary {axes[0].name}: choose two different parameters")
     if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 0:
         raise ValueError(f"trials = {trials!r} is out of range: must be an integer >= 0")
-    montecarlo._check_run_args(1, seed)
+    runtime.check_run_args(1, seed)
     trials, seed = int(trials), int(seed)
     base, notes = _prepare_base(base, axes)
     from . import cost
@@ -439,7 +442,7 @@ def run(base, axes, trials: int = 0, seed: int = 0, *, executor="process", worke
                     if progress is not None:
                         progress(_k, n_points, _base + done, total)
 
-                mc = montecarlo.run(sc, trials, s, executor=ex, workers=workers,
+                mc = engine.run(sc, trials, s, executor=ex, workers=workers,
                                     progress=block_progress, cancel=cancel)
                 lo, hi = mc.ci95
                 row.update({"seed": s, "trials": mc.trials, "failures": mc.failures,
@@ -454,7 +457,7 @@ def run(base, axes, trials: int = 0, seed: int = 0, *, executor="process", worke
                 result.rows.append(row)
             if progress is not None:
                 progress(k + 1, n_points, done_trials, total)
-            if montecarlo._is_cancelled(cancel) and k + 1 < n_points:
+            if runtime.is_cancelled(cancel) and k + 1 < n_points:
                 result.cancelled = True
                 break
     finally:

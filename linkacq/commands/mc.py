@@ -64,9 +64,9 @@ def _make_executor(args):
     if args.dask is None:
         return args.executor, None
     try:
-        from ..distributed import make_executor
+        from ..runtime import make_executor
     except ImportError:
-        raise CLIError("--dask needs linkacq.distributed, which this installation lacks") from None
+        raise CLIError("--dask needs linkacq.runtime, which this installation lacks") from None
     try:
         ex = make_executor(args.dask, workers=args.workers)
     except ValueError as exc:
@@ -75,7 +75,7 @@ def _make_executor(args):
 
 
 def _execute(args, estimate, scenario):
-    """Run ``estimate`` (montecarlo.run or rare.conditional_lim) on the chosen executor."""
+    """Run ``estimate`` (mc.run or rare.conditional_lim) on the chosen executor."""
     executor, owned = _make_executor(args)
     try:
         return estimate(scenario, args.trials, args.seed, executor=executor,
@@ -91,9 +91,9 @@ def _run(args) -> int:
     scenario = scenario_from_args(args)
     if args.estimator == "conditional":
         return _run_conditional(args, scenario)
-    from .. import montecarlo
+    from ..mc import engine
 
-    res = _execute(args, montecarlo.run, scenario)
+    res = _execute(args, engine.run, scenario)
     d = res.to_dict()
     out = {"estimator": "plain"}
     out.update({k: d[k] for k in ("trials", "failures", "p_fail", "ci95", "outside_scan",

@@ -155,7 +155,7 @@ def _run(args) -> int:
             raise CLIError(f"--param{suffix} {name}: give --values{suffix}, --linspace{suffix} "
                            f"or --logspace{suffix}")
         try:
-            axes.append(sweep._axis(name, values))
+            axes.append(sweep.make_axis(name, values))
         except ValueError as exc:
             raise CLIError(f"--param{suffix} {name}: {exc}") from None
     if args.out is not None:

@@ -13,7 +13,7 @@ Limits
 ------
 Defaults fit a 2-core, 2 GB container: :data:`DEFAULT_MAX_MEMORY_MB` of arrays per process and
 :data:`DEFAULT_MAX_WORK` element operations per computation (a few seconds on one core).  For
-the Monte Carlo the memory is that of one block of :data:`linkacq.montecarlo.BLOCK_TRIALS`
+the Monte Carlo the memory is that of one block of :data:`linkacq.runtime.BLOCK_TRIALS`
 trials (computed at once by one worker) and the work that of one trial: a run is as long as its
 trial count, which is explicit, shown by progress and cancellable.  Override them with the environment variables
 ``LINKACQ_MAX_MEMORY_MB`` and ``LINKACQ_MAX_WORK`` (read at every check, inherited by worker

@@ -205,15 +205,16 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
     themselves are as long as asked for: trials are counted, shown and cancellable).
 
     Windows per passage 2J come first (the plan tabulates R_d(n) for 2J LIM windows); then,
-    from the plan of :mod:`linkacq.montecarlo` (reach, K tracks, sample step, Simpson steps,
+    from the plan of :mod:`linkacq.mc.plan` (reach, K tracks, sample step, Simpson steps,
     jitter lattice step), per trial: HSM samples K·(passage/dt + 2), NLPM Simpson nodes
     K·(passage/T_int + 3)·(m + 1), LIM windows n = 2J·K (an n × n covariance per trial), and
     the band-limited jitter lattice over the trial's span (K − 1)·T_rev(r) / Δ at the mean
     target radius (Eq. 8; the rows of one block add up) and at R_max (the longest row).
     """
-    from .. import montecarlo
+    from ..mc.plan import plan_for
+    from ..runtime import BLOCK_TRIALS
 
-    b = float(min(max(int(trials), 1), montecarlo.BLOCK_TRIALS))
+    b = float(min(max(int(trials), 1), BLOCK_TRIALS))
     j = _windows_per_side(sc)
     head = Estimate("Monte Carlo plan", 10.0 * _F8 * _big(2.0 * j), 20.0 * _big(2.0 * j),
                     {"windows per passage": 2.0 * j})
@@ -223,7 +224,7 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         est = head + _rare_estimate(sc, b, j)
         est.what = f"conditional Monte Carlo (blocks of {int(b)} draws)"
         return est
-    plan = montecarlo._plan(sc)
+    plan = plan_for(sc)
     gamma, t_int = sc.scan_speed, sc.integration_time
     k = float(plan.n_tracks)
     r_mean = min(math.sqrt(math.pi / 2.0) * sc.sigma_uc, sc.r_max)
@@ -238,7 +239,7 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         n = k * (passage / plan.dt + 2.0)
         sizes["samples per trial"] = n
         # on the BLWGN lattice the samples are lattice points, screened in groups (few kept)
-        lattice = plan.hsm_lattice and montecarlo.HSM_LATTICE and montecarlo.HSM_SCREEN
+        lattice = plan.hsm_lattice and plan.options.hsm_screen
         trial_bytes += (_BYTES_NODE_SCREENED if lattice else _BYTES_SAMPLE) * n
         trial_work += _WORK_UNIT * n
     elif plan.model == "nlpm":
@@ -252,7 +253,7 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         trial_bytes += 20.0 * _F8 * n
         trial_work += _WORK_UNIT * n
         if plan.spectrum is not None:  # one n × n covariance and its factor per trial
-            rows = max(1.0, math.floor(montecarlo.LIM_COV_BYTES / (3.0 * _F8 * n * n)))
+            rows = max(1.0, math.floor(plan.options.lim_cov_bytes / (3.0 * _F8 * n * n)))
             chunk_bytes = min(b, rows) * _BYTES_COV * n * n
             # each entry needs C(τ) at a few lags: one piece sum each for a numerical ACF
             trial_work += (n ** 3 / _FLOPS_PER_UNIT
@@ -263,7 +264,7 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         lat_mean = ((k - 1.0) * t_rev_mean + passage) / sampler.step
         lat_max = ((k - 1.0) * t_rev_max + passage) / sampler.step
         # circulant embedding (non-BLWGN): a complex FFT of up to 8 lattice spans per row
-        embed = 0.0 if sampler._nyq is not None else 2.0 * sampler.max_embedding_factor
+        embed = 0.0 if sampler.nyquist_lattice else 2.0 * sampler.max_embedding_factor
         sizes["jitter lattice points per trial"] = lat_mean
         trial_bytes += axes * _BYTES_LATTICE * lat_mean
         trial_work += axes * _WORK_UNIT * lat_max * (1.0 + embed)

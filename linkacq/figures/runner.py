@@ -8,13 +8,12 @@ import math
 import os
 import platform
 import time
-import zlib
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
 import numpy as np
 
-from .. import analytic
+from .. import analytic, runtime
 from ..scenario import Scenario
 
 __all__ = ["DEFAULT_TRIALS", "POINTS_FILE", "QUICK_TRIALS", "QUICK_TRIALS_FIG10", "Config",
@@ -42,8 +41,8 @@ class Config:
         Trials per Monte Carlo point; default :data:`DEFAULT_TRIALS` (quick:
         :data:`QUICK_TRIALS`).
     executor : str or object
-        An executor object for :func:`linkacq.montecarlo.run`, or a spec of
-        :func:`linkacq.distributed.make_executor`: "process" (default), "serial", "local" (a
+        An executor object for :func:`linkacq.mc.run`, or a spec of
+        :func:`linkacq.runtime.make_executor`: "process" (default), "serial", "local" (a
         Dask LocalCluster) or "tcp://host:port" (a Dask scheduler); a spec's executor is made
         once per run and closed at its end.
     workers : int or None
@@ -66,8 +65,9 @@ class Config:
         return QUICK_TRIALS if self.quick else DEFAULT_TRIALS
 
     def rng(self, key: str) -> np.random.Generator:
-        """A generator derived from the run seed and a stable key."""
-        return np.random.default_rng(np.random.SeedSequence([int(self.seed), zlib.crc32(key.encode())]))
+        """A generator derived from the run seed and a stable key (``SeedSequence([seed,
+        crc32(key)])``: :func:`linkacq.runtime.generator` with ``mix="entropy"``)."""
+        return runtime.generator(int(self.seed), key, mix=runtime.ENTROPY)
 
 
 #: Results of finished points, one JSON object a line, kept in the output directory so that an
@@ -79,7 +79,7 @@ class PointStore:
     """Append-only record of finished Monte Carlo points and exact-LIM values of a run.
 
     A record is keyed by everything that determines its numbers: the scenario spec, the trial
-    count, the run seed and :data:`linkacq.montecarlo.STREAM_VERSION` (the engine's random-
+    count, the run seed and :data:`linkacq.mc.STREAM_VERSION` (the engine's random-
     stream layout) — so a resumed run gives the numbers a fresh one would.  Points that failed
     are not recorded (they are retried).  ``path=None``: in memory only.
     """
@@ -131,16 +131,14 @@ class MCRunner:
 
     def _exec(self):
         """The executor object: ``cfg.executor`` itself, or one made (once) from its spec string
-        by :func:`linkacq.distributed.make_executor` and closed by :meth:`close`."""
+        by :func:`linkacq.runtime.make_executor` and closed by :meth:`close`."""
         ex = self.cfg.executor
         if not isinstance(ex, str):
             return ex
         if self._executor is None:
-            from ..distributed import make_executor
-
             workers = self.cfg.workers or os.cpu_count() or 1
             spec = "serial" if ex == "process" and workers <= 1 else ex
-            self._executor = make_executor(spec, workers)
+            self._executor = runtime.make_executor(spec, workers)
         return self._executor
 
     def close(self):
@@ -150,16 +148,16 @@ class MCRunner:
 
     def run(self, sc: Scenario, trials: int | None = None) -> dict:
         """``{"p", "lo", "hi", "trials", "failures", "elapsed_s", "seed", "error"}`` of a point."""
-        from .. import montecarlo
+        from ..mc import engine
 
         trials = int(trials or self.cfg.n_trials)
         spec = json.dumps(sc.to_spec(), sort_keys=True)
         key = f"{spec}|{trials}"
         if key in self.cache:
             return self.cache[key]
-        seed = int(np.random.SeedSequence([int(self.cfg.seed), zlib.crc32(spec.encode())])
-                   .generate_state(1)[0])
-        store_key = f"mc|{montecarlo.STREAM_VERSION}|{self.cfg.seed}|{key}"
+        # SeedSequence([seed, crc32(spec)]), one uint32 word: the points' stored seeds
+        seed = runtime.derived_seed(int(self.cfg.seed), spec, mix=runtime.ENTROPY, form="32")
+        store_key = f"mc|{engine.STREAM_VERSION}|{self.cfg.seed}|{key}"
         stored = self.store.get(store_key)
         if stored is not None:
             self.resumed += 1
@@ -171,7 +169,7 @@ class MCRunner:
             return stored
         t0 = time.perf_counter()
         try:
-            r = montecarlo.run(sc, trials, seed, executor=self._exec(), workers=self.cfg.workers)
+            r = engine.run(sc, trials, seed, executor=self._exec(), workers=self.cfg.workers)
             lo, hi = r.ci95
             out = dict(p=float(r.p_fail), lo=float(lo), hi=float(hi), trials=int(r.inside),
                        drawn=int(r.trials),

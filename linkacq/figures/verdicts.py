@@ -20,7 +20,7 @@ from typing import Iterable
 
 import numpy as np
 
-from ..montecarlo import wilson_interval
+from ..mc.results import wilson_interval
 
 __all__ = ["DECORRELATION", "KINDS", "MARGIN_EQUAL", "MARGIN_FAIR", "Claim", "combine",
            "equivalence", "fmt", "lower", "mc_valid", "point", "pool", "ratio_equivalence",

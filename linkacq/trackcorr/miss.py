@@ -11,6 +11,7 @@ import threadpoolctl
 from scipy.special import ndtr, ndtri
 from scipy.stats import qmc
 
+from .. import runtime
 from ..correlated import sov_miss as _sov_miss
 
 
@@ -175,9 +176,9 @@ def p_miss_linearised(x_t, sigma, detection_radius, pitch, corr, n_tracks):
 
 
 def _sobol(dim, log2_n, scrambles):
-    seeds = np.random.SeedSequence(QMC_SEED).spawn(scrambles)
-    return np.stack([qmc.Sobol(dim, scramble=True, rng=np.random.default_rng(sd))
-                     .random_base2(log2_n) for sd in seeds])
+    # scramble i: SeedSequence(QMC_SEED, spawn_key=(i,)) = SeedSequence(QMC_SEED).spawn(...)[i]
+    return np.stack([qmc.Sobol(dim, scramble=True, rng=runtime.generator(QMC_SEED, i))
+                     .random_base2(log2_n) for i in range(scrambles)])
 
 
 def p_miss_qmc(x_t, sigma, detection_radius, pitch, corr, n_tracks, log2_points=QMC_LOG2,
