@@ -418,6 +418,12 @@ def in_background(fn: Callable, *args) -> None:
     _BACKGROUND.submit(call)
 
 
+def pool_stats() -> dict:
+    """:meth:`ComputePool.stats` of the server's pool, or ``{}`` if it has not started."""
+    pool = _POOL
+    return pool.stats() if pool is not None else {}
+
+
 def get_pool() -> ComputePool:
     """The server's one pool (settings from ``LINKACQ_VIEW_WORKERS`` / ``LINKACQ_VIEW_BUDGET_S``)."""
     global _POOL

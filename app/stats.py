@@ -22,8 +22,7 @@ def snapshot() -> dict:
     s["threads"] = threading.active_count()
     from app import compute
 
-    if compute._POOL is not None:  # the dashboards' off-loop computations (app.compute)
-        s.update(compute._POOL.stats())
+    s.update(compute.pool_stats())  # the dashboards' off-loop computations (app.compute)
     from panel.links import Callback
 
     # sources in Panel's class-wide JS-callback registry (each session adds its own; see

@@ -5,7 +5,7 @@
    ≤ 100 ms, p90 ≤ 150 ms, issue #12);
 2. preset M1 → first Monte Carlo points visible (target ≤ 3 s).
 
-    python benchmarks/bench_dashboard.py [--n 20] [--mc fake|linkacq.montecarlo:run] [--server-log F]
+    python benchmarks/bench_dashboard.py [--n 20] [--mc fake|linkacq.mc:run] [--server-log F]
 """
 
 import argparse
@@ -45,7 +45,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=20)
     ap.add_argument("--port", type=int, default=5099)
-    ap.add_argument("--mc", default=os.environ.get("LINKACQ_MC", "linkacq.montecarlo:run"))
+    ap.add_argument("--mc", default=os.environ.get("LINKACQ_MC", "linkacq.mc:run"))
     ap.add_argument("--server-log", help="write the server's output to this file")
     a = ap.parse_args()
     from linkacq.commands import serve

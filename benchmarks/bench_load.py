@@ -235,7 +235,7 @@ def main():
     ap.add_argument("--n", type=int, default=10, help="concurrent sessions moving sliders")
     ap.add_argument("--moves", type=int, default=15, help="slider moves per session")
     ap.add_argument("--sessions", type=int, default=20, help="tabs opened and closed (0: skip)")
-    ap.add_argument("--mc", default=os.environ.get("LINKACQ_MC", "linkacq.montecarlo:run"))
+    ap.add_argument("--mc", default=os.environ.get("LINKACQ_MC", "linkacq.mc:run"))
     ap.add_argument("--max-seconds", type=float, default=300.0, help="bound on the whole run")
     ap.add_argument("--server-log", help="write the server's output to this file")
     a = ap.parse_args()

@@ -14,7 +14,7 @@ Each cell runs in a fresh subprocess (so its peak RSS is its own) and prints one
 
 * ``1 core``  — trials/s of ``simulate_block`` in this process after a warm-up block (plan,
   sampler caches); blocks of growing size until ``--budget`` seconds are spent;
-* ``N cores`` — trials/s of ``montecarlo.run`` on a warmed process pool of all cores;
+* ``N cores`` — trials/s of ``mc.run`` on a warmed process pool of all cores;
 * ``σ×4``     — cost per trial with σ_uc × 4 over the cost at σ_uc (one core);
 * ``RSS``     — peak RSS [MB] of the one-core process and the largest pool worker;
 * ``cov err`` — the run's ``covariance_error`` bound [σ²] (0: exact sampling);
@@ -118,7 +118,7 @@ def cells():
 # --------------------------------------------------------------------------------------------
 def _rate(sc, budget, seed=1, first=20):
     """Trials/s of simulate_block after a warm-up; blocks grow until ``budget`` s are spent."""
-    from linkacq import montecarlo as mc
+    from linkacq import mc
 
     mc.simulate_block(sc, 10**6, min(first, 20), 0)
     n, done, b, t0 = first, 0, 0, time.perf_counter()
@@ -153,7 +153,7 @@ def _reference_rate(sc, budget):
 
 
 def run_cell(name, geometry, kw, budget, parallel, with_reference):
-    from linkacq import montecarlo as mc
+    from linkacq import mc
     from linkacq.scenario import preset
 
     sc = preset(geometry, **kw)
@@ -161,7 +161,7 @@ def run_cell(name, geometry, kw, budget, parallel, with_reference):
     t0 = time.perf_counter()
     mc.simulate_block(sc, 10**6 + 1, 5, 0)
     row["plan_s"] = time.perf_counter() - t0
-    plan = mc._plan(sc)
+    plan = mc.plan_for(sc)
     row["covariance_error"] = float(getattr(plan, "covariance_error", 0.0) or 0.0)
     row["rate_1"] = _rate(sc, budget)
     big = preset(geometry, **dict(kw, sigma_uc=4.0 * sc.sigma_uc))

@@ -18,7 +18,7 @@ import math
 import os
 import time
 
-from linkacq import montecarlo as mc
+from linkacq import mc, runtime
 from linkacq import reference
 from linkacq.scenario import preset
 
@@ -42,14 +42,14 @@ def main():
             continue
         kw = dict(kw)
         sc = preset(kw.pop("name"), **kw)
-        plan = mc._plan(sc)
+        plan = mc.plan_for(sc)
         mc.simulate_block(sc, 10**6, 50, 0)  # warm the plan and sampler caches
         t, c = time.perf_counter(), time.process_time()
         r1 = mc.run(sc, args.trials, 1, executor="serial")
         serial = r1.trials / (time.perf_counter() - t)
         serial_cpu = r1.trials / (time.process_time() - c)
         t = time.perf_counter()
-        pool = mc.ProcessExecutor(cores)
+        pool = runtime.ProcessExecutor(cores)
         spec = sc.to_spec()  # start the workers and warm their plan / sampler caches
         list(pool.imap(mc.simulate_block, [(spec, 10**6 + i, 100, 0) for i in range(4 * cores)]))
         startup = time.perf_counter() - t

@@ -3,7 +3,7 @@
     python benchmarks/bench_memory.py [--trials 1e5 1e6 1e7] [--scenario lim|hsm|bm2] [--workers N]
 
 Each trial count runs in a fresh subprocess (so peaks do not carry over) through
-``montecarlo.run`` with its process pool; results stream in blocks of ``BLOCK_TRIALS`` and only
+``mc.run`` with its process pool; results stream in blocks of ``BLOCK_TRIALS`` and only
 integer counts, a fixed histogram and (up to ``RAW_TIMES_MAX_TRIALS``) raw detection times are
 kept, so the peak RSS must be flat in the trial count.  Printed: peak RSS of the parent
 (``resource.getrusage``) and of the largest worker (psutil, polled every 0.1 s) and the elapsed time.
@@ -32,7 +32,7 @@ SCENARIOS = {
 CHILD = r"""
 import json, resource, sys, threading, time
 import psutil
-from linkacq import montecarlo as mc
+from linkacq import mc
 from linkacq.scenario import Scenario, preset
 kw = json.loads(sys.argv[1]); trials = int(sys.argv[2]); workers = int(sys.argv[3])
 name = kw.pop("name", None)

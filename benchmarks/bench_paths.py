@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from linkacq import montecarlo as mc
+from linkacq import mc
 from linkacq.scenario import preset
 
 from bench_mc import BENCHMARKS
@@ -37,20 +37,12 @@ POINTS = [
 
 
 def cost(sc, trials, general=False):
-    mc._plan_cached.cache_clear()
-    saved = (mc.HSM_LATTICE, mc._Plan.screen)
-    try:
-        if general and sc.model == "hsm":
-            mc.HSM_LATTICE = False
-        elif general:
-            mc._Plan.screen = property(lambda self: None)
-        mc.simulate_block(sc, 10**6, max(10, trials // 4), 0)   # warm caches
-        c = time.process_time()
-        r = mc.simulate_block(sc, 1, trials, 1)
-        return (time.process_time() - c) / trials, r
-    finally:
-        mc.HSM_LATTICE, mc._Plan.screen = saved
-        mc._plan_cached.cache_clear()
+    # the general path: HSM on the dense dt grid, NLPM with JitterSampler.sample at every node
+    opts = mc.EngineOptions(hsm_lattice=False, nlpm_lattice=False) if general else None
+    mc.simulate_block(sc, 10**6, max(10, trials // 4), 0, opts)   # warm caches
+    c = time.process_time()
+    r = mc.simulate_block(sc, 1, trials, 1, opts)
+    return (time.process_time() - c) / trials, r
 
 
 def main():
@@ -65,7 +57,7 @@ def main():
         n = args.trials * (20 if label.startswith("BM1") else 1)
         fast, _ = cost(sc, n)
         slow, _ = cost(sc, n, general=True)
-        plan = mc._plan(sc)
+        plan = mc.plan_for(sc)
         print(f"{label:44s} {fast * 1e3:8.2f} ms {slow * 1e3:8.2f} ms {slow / fast:8.1f}×   "
               f"p = {plan.sampler.lattice_phases}, step {plan.sampler.step:.4g} s", flush=True)
 

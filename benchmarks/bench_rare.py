@@ -24,7 +24,7 @@ for _k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 from scipy.optimize import brentq  # noqa: E402
 
-from linkacq import analytic, montecarlo, rare  # noqa: E402
+from linkacq import analytic, mc, rare, runtime  # noqa: E402
 from linkacq.scenario import Scenario  # noqa: E402
 
 R_D, PITCH, F_CUT, TARGET = 135.0, 135.0, 0.05, 1e-5
@@ -60,13 +60,13 @@ def main() -> None:
     sc = br_scenario(sigma)
     p_an = float(analytic.p_fail(sigma, R_D, PITCH))
 
-    with montecarlo.ProcessExecutor(a.workers) as ex:
+    with runtime.ProcessExecutor(a.workers) as ex:
         # warm the workers (imports, plans) on both engines before timing
-        rare.conditional_lim(sc, 2 * a.workers * montecarlo.BLOCK_TRIALS, 10**6, executor=ex)
-        montecarlo.run(sc, 2 * a.workers * montecarlo.BLOCK_TRIALS, 10**6, executor=ex)
+        rare.conditional_lim(sc, 2 * a.workers * runtime.BLOCK_TRIALS, 10**6, executor=ex)
+        mc.run(sc, 2 * a.workers * runtime.BLOCK_TRIALS, 10**6, executor=ex)
         res = rare.conditional_lim(sc, a.trials, a.seed, executor=ex)
         t0 = time.perf_counter()
-        plain = montecarlo.run(sc, a.plain_trials, a.seed, executor=ex)
+        plain = mc.run(sc, a.plain_trials, a.seed, executor=ex)
         plain_s = time.perf_counter() - t0
     p = res.p_fail
     lo, hi = res.ci95

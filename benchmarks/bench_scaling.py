@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from linkacq import montecarlo as mc
+from linkacq import mc
 from linkacq.scenario import preset
 
 from bench_mc import BENCHMARKS

@@ -58,7 +58,7 @@ def running(p: psutil.Process) -> bool:
 def one(sig: int, state: str, browser) -> tuple[float, int, int]:
     port = free_port()
     base = f"http://127.0.0.1:{port}"
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "LINKACQ_MC": "linkacq.montecarlo:run"}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "LINKACQ_MC": "linkacq.mc:run"}
     proc = subprocess.Popen([sys.executable, "-m", "linkacq", "serve", "--port", str(port)],
                             env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)

@@ -1,6 +1,6 @@
 """Stale Monte Carlo batches after an input change: how long until they stop (target ≤ 0.5 s).
 
-The dashboard's scheduler (app.scheduler, real process pool, ``linkacq.montecarlo:run``) runs
+The dashboard's scheduler (app.scheduler, real process pool, ``linkacq.mc:run``) runs
 one session's work; once its jobs are inside a Monte Carlo block, the session is restarted (what
 an input change does) and the time until no job of the old generation is left in a worker is
 printed, for preset M1 and for M2 with LIM (the slow case). Prints, asserts nothing.
@@ -59,7 +59,7 @@ def main():
     from linkacq.scenario import preset
 
     first = a.first_batch or S.FIRST_BATCH
-    sched = S.Scheduler(run="linkacq.montecarlo:run")
+    sched = S.Scheduler(run="linkacq.mc:run")
     sched.warm_up()
     cases = {"M1": preset("M1"), "M2 + LIM": preset("M2", model="lim")}
     print(f"{sched.max_workers} MC workers, first batch {first} trials, then {a.trials}; "

@@ -30,7 +30,7 @@ import time
 import numpy as np
 import scipy.fft as sfft
 
-from linkacq import montecarlo as mc
+from linkacq import mc
 from linkacq import noise
 from linkacq.scenario import preset
 
@@ -105,7 +105,7 @@ def main():
     for factor in (1, 4):
         sc = base.replace(sigma_uc=factor * base.sigma_uc)
         per_trial, calls = recorded_requests(sc, args.trials)
-        js = mc._plan(sc).sampler
+        js = mc.plan_for(sc).sampler
         lat, norm, fft = (x / args.trials for x in replay(js, calls))
         sources = np.mean([js._nyquist_plan(int(b))[0] for n in calls for b in noise._bucket_array(n)])
         rest = per_trial - lat

@@ -37,8 +37,8 @@ shifts; the agreement is checked against :func:`linkacq.mc.run` in tests/test_ra
 Reproducibility (docs/conventions.md)
 --------------------------------
 Trials come in blocks of :data:`linkacq.runtime.BLOCK_TRIALS`; block b draws from
-:func:`linkacq.runtime.block_rng` = ``default_rng(SeedSequence(seed, spawn_key=(b,)))``; per-group sums are concatenated in block
-order, so (scenario, trials, seed) gives the identical estimate on any executor / worker count.
+:func:`linkacq.runtime.block_rng` = ``default_rng(SeedSequence(seed, spawn_key=(b,)))``;
+per-group sums are concatenated in block order, so (scenario, trials, seed) gives the identical estimate on any executor / worker count.
 """
 
 from __future__ import annotations

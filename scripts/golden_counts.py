@@ -3,7 +3,7 @@
 These are REGRESSION values, recorded from the code as it was (first at commit 426f18c), not
 physics truth: tests/test_golden_counts.py checks that a refactor changes no count for the same
 scenario, trials and seed, and no analytic value.  Regenerate only when the random streams are
-changed deliberately (``linkacq.montecarlo.STREAM_VERSION`` bumped) or a physics fix is intended
+changed deliberately (``linkacq.mc.STREAM_VERSION`` bumped) or a physics fix is intended
 to change the numbers, and say so in the commit message:
 
     PYTHONPATH=. python scripts/golden_counts.py          # rewrites tests/data/golden_counts.json
@@ -96,7 +96,7 @@ def _analytic(sc) -> dict:
 
 
 def record_one(name: str) -> dict:
-    from linkacq import montecarlo as mc
+    from linkacq import mc
     from linkacq.scenario import Scenario
 
     spec, trials, seed = SCENARIOS[name]
@@ -116,7 +116,7 @@ def record_one(name: str) -> dict:
 
 
 def record() -> dict:
-    from linkacq import montecarlo as mc
+    from linkacq import mc
 
     return {
         "_comment": ("Regression values, not physics truth: recorded from commit "

@@ -13,7 +13,7 @@ import argparse
 import math
 import time
 
-from linkacq import analytic, montecarlo, trackcorr
+from linkacq import analytic, mc, trackcorr
 from linkacq.scenario import preset
 
 
@@ -51,7 +51,7 @@ def main():
                                  sc.sigma_uc, sc.scan_speed, r_max=sc.r_max)
         rho_pass = float(sp.autocorrelation(s["T_pass"]))
         t0 = time.perf_counter()
-        r = montecarlo.run(sc, a.trials, a.seed, executor="process", workers=a.workers)
+        r = mc.run(sc, a.trials, a.seed, executor="process", workers=a.workers)
         lo, hi = r.ci95
         inside = lo <= exact <= hi
         print(f"{sc.model} {sc.dof} {sc.scan_speed:.4g} {s['rho_T_rev']:.3f} {rho_pass:.3f} "

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from linkacq import acqtime, analytic, montecarlo
+from linkacq import acqtime, analytic, mc
 from linkacq.scan import Spiral
 from linkacq.scenario import PRESETS, Scenario, ScenarioError
 
@@ -120,7 +120,7 @@ def test_first_scan_mean_agrees_with_the_monte_carlo_detection_times():
     passage at the target's angle: they differ by less than one passage time 2R_d/γ. M2 with
     weak Lorentzian jitter, 2000 trials: agreement within 3 standard errors plus that bound."""
     sc = Scenario(**{**PRESETS["M2"], "lsd": 2.0}, max_scans=1)
-    res = montecarlo.run(sc, 2000, seed=3, executor="serial")
+    res = mc.run(sc, 2000, seed=3, executor="serial")
     a = acqtime.acquisition_time(sc)
     times = np.asarray(res.detection_times)
     bound = 2 * sc.detection_radius / sc.scan_speed

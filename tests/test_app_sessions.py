@@ -96,7 +96,7 @@ def _wait(cond, timeout=60.0):
 @pytest.fixture
 def real_sched():
     s = scheduler.Scheduler(max_workers=1, executor_factory=lambda: ThreadPoolExecutor(1),
-                            run="linkacq.montecarlo:run")
+                            run="linkacq.mc:run")
     yield s
     s.shutdown()
 
@@ -105,7 +105,7 @@ def test_real_engine_point_is_the_library_estimate(real_sched):
     import json
     import math
 
-    from linkacq import montecarlo
+    from linkacq import mc
     from linkacq.scenario import Scenario
 
     sc = Scenario(**OUTSIDE)
@@ -113,7 +113,7 @@ def test_real_engine_point_is_the_library_estimate(real_sched):
     s.start([(math.nan, sc.to_spec())], 3000, seed=4, max_batches=1, first_batch=3000)
     _wait(lambda: not s.busy)
     (pt,) = s.results()
-    lib = montecarlo.run(sc, 3000, scheduler.batch_seed(4, json.dumps(sc.to_spec(), sort_keys=True),
+    lib = mc.run(sc, 3000, scheduler.batch_seed(4, json.dumps(sc.to_spec(), sort_keys=True),
                                                        0), executor="serial")
     assert lib.outside_scan > 0 and lib.p_fail != lib.failures / lib.trials
     assert (pt["p_fail"], (pt["ci_low"], pt["ci_high"])) == (lib.p_fail, lib.ci95)

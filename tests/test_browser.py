@@ -5,7 +5,7 @@ subprocess killed by PID at teardown. Monte Carlo uses the fake run (``LINKACQ_M
 deterministic, cancellable, fast) unless ``LINKACQ_TEST_MC`` names another run function, so
 these tests exercise the dashboard's scheduling and display, not the MC physics — except
 ``test_mc_points_appear_and_grow``, which runs on a second server with the real engine
-(``linkacq.montecarlo:run``; ``LINKACQ_TEST_REAL_MC`` overrides it).
+(``linkacq.mc:run``; ``LINKACQ_TEST_REAL_MC`` overrides it).
 Every wait is on a condition, never a fixed sleep.
 """
 
@@ -78,8 +78,8 @@ def server():
 
 @pytest.fixture(scope="module")
 def real_server():
-    """The dashboard with the real Monte Carlo engine (linkacq.montecarlo:run)."""
-    yield from _serve(os.environ.get("LINKACQ_TEST_REAL_MC", "linkacq.montecarlo:run"))
+    """The dashboard with the real Monte Carlo engine (linkacq.mc:run)."""
+    yield from _serve(os.environ.get("LINKACQ_TEST_REAL_MC", "linkacq.mc:run"))
 
 
 def _serve(mc: str):

@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import quad
 from scipy.stats import multivariate_normal, norm
 
-from linkacq import analytic, correlated, montecarlo, spectra
+from linkacq import analytic, correlated, mc, spectra
 from linkacq.scenario import preset
 
 R, D, GAMMA = 135.0, 203.0, 67.5
@@ -56,7 +56,7 @@ def test_lim_monte_carlo_matches_exact_correlated_windows_not_eq6():
     exact = correlated.lim_p_fail(scenario.spectrum(), R, D, R, GAMMA, 2.0)
     cov = correlated.lim_window_covariance(scenario.spectrum(), 2.0, 1)
     eq6 = analytic.p_fail(np.sqrt(cov[0, 0]), R, D)
-    res = montecarlo.run(scenario, 30_000, seed=5, executor="serial")
+    res = mc.run(scenario, 30_000, seed=5, executor="serial")
     n = res.trials - res.outside_scan
     se = np.sqrt(exact * (1 - exact) / n)
     assert abs(res.p_fail - exact) <= 4 * se, (res.p_fail, exact, se)

@@ -14,7 +14,8 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from linkacq import analytic, cost, montecarlo
+from linkacq import analytic, cost, mc
+from linkacq.mc import engine
 from linkacq.scenario import PRESETS, Scenario, preset
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -224,8 +225,8 @@ def test_scales_estimate_bounds_its_allocations(name):
 def test_mc_estimate_bounds_a_blocks_allocations(name, changes, trials):
     sc = preset(name, **changes)
     est = cost.mc_estimate(sc, trials)
-    montecarlo.simulate_block(sc.to_spec(), 7, 10, 0)  # plan and sampler caches outside
-    peak = _peak(lambda: montecarlo.simulate_block(sc.to_spec(), 0, trials, 1))
+    mc.simulate_block(sc.to_spec(), 7, 10, 0)  # plan and sampler caches outside
+    peak = _peak(lambda: mc.simulate_block(sc.to_spec(), 0, trials, 1))
     assert est.bytes >= peak, (est.bytes, peak)
 
 
@@ -259,7 +260,7 @@ def test_python_api_refuses_before_allocating():
     with pytest.raises(cost.CostError):
         analytic.window_radii(135.0, 135.0, 67.5, 1.0, 10**10)
     with pytest.raises(cost.CostError, match="integration_time"):
-        montecarlo.run(Scenario(integration_time=1e-9), 1000, executor="serial")
+        mc.run(Scenario(integration_time=1e-9), 1000, executor="serial")
     from linkacq import rare, sweep
 
     with pytest.raises(cost.CostError, match="integration_time"):
@@ -289,7 +290,7 @@ def test_quick_figures_monte_carlo_points_are_not_refused(monkeypatch):
         return types.SimpleNamespace(p_fail=0.1, ci95=(0.05, 0.15), inside=trials,
                                      failures=trials // 10)
 
-    monkeypatch.setattr(montecarlo, "run", checked_run)
+    monkeypatch.setattr(engine, "run", checked_run)
     cfg = figures.Config(quick=True, seed=0, executor="serial")
     mc = figures.MCRunner(cfg)
     for n in (1, 2, 3, 5, 6, 9, 10, 11):
@@ -302,12 +303,11 @@ def test_a_long_psd_table_is_refused_by_its_autocovariance_cost():
     sampler's embedding: 5,000 rows up to 5 Hz measured 11.6 s for 50 trials (a fuzzed
     20,000-row table ran for minutes). Refused before computing, naming psd_table, its rows and
     what fits; 1,000 rows at 1 Hz (measured < 1 s) still run."""
-    from linkacq import montecarlo
 
     def table(n):
         return Scenario(psd_shape="table", psd_table=[[1e-3 * (i + 1), 1.0] for i in range(n)])
 
     with pytest.raises(cost.CostError, match=r"psd_table = 5,000 rows up to 5 Hz: .* rows fit"):
-        montecarlo.run(table(5000), 50, seed=0, executor="serial")
-    res = montecarlo.run(table(1000), 20, seed=0, executor="serial")
+        mc.run(table(5000), 50, seed=0, executor="serial")
+    res = mc.run(table(1000), 20, seed=0, executor="serial")
     assert res.trials == 20

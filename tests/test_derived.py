@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from app import curves, geometry
-from linkacq import analytic, cost, detection, montecarlo, rare, reference
+from linkacq import analytic, cost, detection, mc, rare, reference
 from linkacq.scan import Spiral
 from linkacq.scenario import Scenario, preset
 
@@ -50,7 +50,7 @@ def test_every_user_takes_the_operating_radius_and_its_j(name):
     j_nominal = max(1, round((2.0 * 135.0 / 67.5) / (2.0 * sc.integration_time)))
     assert j != j_nominal  # the scenario tells the two radii apart
     assert analytic.scenario_windows_per_side(sc) == j
-    assert montecarlo._plan(sc).lim_side == j
+    assert mc.plan_for(sc).lim_side == j
     assert rare.passage_layout(sc).j_side == j
     assert reference.ReferenceSimulator(sc).n_side == j
     assert cost._windows_per_side(sc) == j
@@ -66,7 +66,7 @@ def test_every_user_takes_the_operating_radius_and_its_j(name):
 @pytest.mark.parametrize("sc", [preset("M1"), preset("M2"), Scenario(**ECRIT["short"]),
                                 Scenario(**ECRIT["long"])], ids=["M1", "M2", "short", "long"])
 def test_dashboard_window_radii_are_the_engines(sc):
-    plan = montecarlo._plan(sc)
+    plan = mc.plan_for(sc)
     j = plan.lim_side
     orders = detection.lim_window_orders(j)
     engine = {int(n): r for n, r in zip(orders, plan.lim_radii)}

@@ -99,10 +99,10 @@ def test_nlpm_sampling_converged_for_jittered_path():
     The path is a sinusoid at f_cut with the per-axis RMS of the jitter on both axes (its speed
     exceeds the RMS speed of band-limited noise by √3), at random offsets and phases.
     """
-    from linkacq import montecarlo
+    from linkacq import mc
 
     sc = Scenario(psd_shape="blwgn", lsd=150.0, f_cut=0.8, dof=2, model="nlpm")
-    plan = montecarlo._plan(sc)
+    plan = mc.plan_for(sc)
     m, T, e_crit = plan.steps_per_window, sc.integration_time, plan.thresholds.e_crit
     amp, f = math.sqrt(2) * plan.sigma, sc.f_cut
 

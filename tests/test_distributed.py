@@ -3,7 +3,7 @@
 import distributed as dask_distributed  # noqa: F401  a declared test dependency: missing = failure
 import pytest
 
-from linkacq import distributed, montecarlo, scenario
+from linkacq import distributed, mc, scenario
 
 TRIALS, SEED = 3500, 11  # 4 blocks, the last one partial
 
@@ -15,7 +15,7 @@ def cheap():
 
 @pytest.fixture(scope="module")
 def reference(cheap):
-    return montecarlo.run(cheap, TRIALS, SEED, executor="serial")
+    return mc.run(cheap, TRIALS, SEED, executor="serial")
 
 
 def _counts(r):
@@ -25,14 +25,14 @@ def _counts(r):
 @pytest.mark.timeout(120)
 def test_same_counts_on_serial_process_and_local_cluster(cheap, reference):
     with distributed.make_executor("serial") as ex:
-        assert _counts(montecarlo.run(cheap, TRIALS, SEED, executor=ex)) == _counts(reference)
+        assert _counts(mc.run(cheap, TRIALS, SEED, executor=ex)) == _counts(reference)
     with distributed.make_executor("process", workers=2) as ex:
-        assert _counts(montecarlo.run(cheap, TRIALS, SEED, executor=ex)) == _counts(reference)
+        assert _counts(mc.run(cheap, TRIALS, SEED, executor=ex)) == _counts(reference)
     with distributed.make_executor("dask://local", workers=2) as ex:
         assert isinstance(ex, distributed.DaskExecutor) and ex.workers == 2
-        assert _counts(montecarlo.run(cheap, TRIALS, SEED, executor=ex)) == _counts(reference)
+        assert _counts(mc.run(cheap, TRIALS, SEED, executor=ex)) == _counts(reference)
         ex.blocks_per_task = 3  # batching changes the shipping, never the counts
-        assert _counts(montecarlo.run(cheap, TRIALS, SEED, executor=ex)) == _counts(reference)
+        assert _counts(mc.run(cheap, TRIALS, SEED, executor=ex)) == _counts(reference)
         cluster = ex.cluster
     assert cluster.status.name == "closed"
 
@@ -45,7 +45,7 @@ def test_existing_scheduler_by_address(cheap, reference):
                          dashboard_address=None) as cluster:
         with distributed.make_executor(cluster.scheduler_address, timeout=20) as ex:
             assert ex.cluster is None and ex.workers == 2
-            r = montecarlo.run(cheap, TRIALS, SEED, executor=ex)
+            r = mc.run(cheap, TRIALS, SEED, executor=ex)
         assert _counts(r) == _counts(reference)
         assert len(cluster.scheduler_info["workers"]) == 2  # a remote cluster is left running
 

@@ -1,4 +1,4 @@
-"""A killed owner leaves no Monte Carlo pool workers behind (linkacq.montecarlo.watch_parent)."""
+"""A killed owner leaves no Monte Carlo pool workers behind (linkacq.runtime.watch_parent)."""
 
 import json
 import os
@@ -13,10 +13,10 @@ def _worker_pids_of_killed_owner(tmp_path):
     script = tmp_path / "owner.py"
     script.write_text(
         "import json, os, signal\n"
-        "from linkacq import montecarlo as mc\n"
+        "from linkacq import mc, runtime\n"
         "from linkacq.scenario import preset\n"
         "if __name__ == '__main__':\n"
-        "    pool = mc.ProcessExecutor(2)\n"
+        "    pool = runtime.ProcessExecutor(2)\n"
         "    sc = preset('M1', model='lim').to_spec()\n"
         "    list(pool.imap(mc.simulate_block, [(sc, i, 10, 0) for i in range(4)]))\n"
         "    with open(os.environ['PIDS_FILE'], 'w') as fh:\n"

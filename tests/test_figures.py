@@ -526,13 +526,14 @@ def test_failures_name_points_render_and_claims():
 
 
 def test_cli_exits_nonzero_when_points_or_render_fail(tmp_path, monkeypatch, capsys):
-    from linkacq import cli, montecarlo
+    from linkacq import cli
+    from linkacq.mc import engine
     from linkacq.commands import figures as cmd
 
     def broken(*a, **k):
         raise RuntimeError("engine broke")
 
-    monkeypatch.setattr(montecarlo, "run", broken)
+    monkeypatch.setattr(engine, "run", broken)
     rc = cli.main(["figures", "--out", str(tmp_path / "a"), "--figures", "11", "--quick",
                    "--executor", "serial", "--no-render"])
     err = capsys.readouterr().err

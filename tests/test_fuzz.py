@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 import fuzzing as fz
 from fuzzing import bounded, fuzz_settings
-from linkacq import analytic, montecarlo, spectra
+from linkacq import analytic, mc, spectra
 from linkacq.scenario import Scenario, ScenarioError
 
 
@@ -128,7 +128,7 @@ def scales_and_mc(values: dict, trials: int):
         if isinstance(v, float) and math.isfinite(v) and not 0.0 <= v <= 1.0:
             problems.append(f"scales[{k!r}] = {v!r} is not a probability")
     try:
-        r = montecarlo.run(sc, trials=trials, seed=0, executor="serial")
+        r = mc.run(sc, trials=trials, seed=0, executor="serial")
     except ScenarioError as exc:
         refusals.append(str(exc))
         return problems, refusals
@@ -154,7 +154,7 @@ def scales_and_mc(values: dict, trials: int):
 @example(values={"beam_waist": 1e-3})  # issue 12: "mc --waist 1e-3" ZeroDivisionError
 @example(values={"f_cut": 1e-9})  # FUZZ_FINDINGS C1: 1e9 polyphase lattice phases (7.45 GiB)
 def test_api_scales_and_monte_carlo(values):
-    """Scenarios whose every value is in bounds: scales() and montecarlo.run() give defined
+    """Scenarios whose every value is in bounds: scales() and mc.run() give defined
     values or a ScenarioError (e.g. a cost refusal), within the budget."""
     out = bounded(scales_and_mc, values, 40)
     assert_ok_or_refused(out, values)  # refused here: the scenario itself

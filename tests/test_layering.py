@@ -159,8 +159,7 @@ def test_analytic_modules_stay_small():
 
 
 #: Modules still over the size limit, each with the issue that restructures it.
-LARGE_MODULES = {"linkacq/montecarlo.py": "issue 14 (linkacq/mc/ package)",
-                 "linkacq/noise.py": "issue 14 (split along its samplers)"}
+LARGE_MODULES = {"linkacq/noise.py": "issue 14 (split along its samplers)"}
 #: "No module over ~600 lines" (issue 13 part 7): the declaration of every parameter
 #: (linkacq/scenario.py) is allowed its few lines over.
 MODULE_LINES_MAX = 650
@@ -179,3 +178,89 @@ def test_no_module_is_over_the_size_limit():
     assert not over, over
     for rel in LARGE_MODULES:  # a listed module that got small leaves the list
         assert len((root / rel).read_text(encoding="utf-8").splitlines()) > MODULE_LINES_MAX, rel
+
+
+# --- one runtime, no private access across modules (issue 14 "Structure") ---------------------
+def _linkacq_module_aliases(tree, path):
+    """Names under which ``path`` imports modules of linkacq/ or app/."""
+    pkg = path.relative_to(ROOT).with_suffix("").parts[:-1]
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.asname or a.name.split(".")[0] for a in node.names
+                    if a.name.split(".")[0] in ("linkacq", "app")}
+        elif isinstance(node, ast.ImportFrom):
+            base = list(pkg[:len(pkg) - node.level + 1]) if node.level else []
+            mod = [*base, *(node.module.split(".") if node.module else [])]
+            if not mod or mod[0] not in ("linkacq", "app"):
+                continue
+            for a in node.names:
+                target = ROOT.joinpath(*mod, a.name)
+                if target.with_suffix(".py").exists() or (target / "__init__.py").exists():
+                    out.add(a.asname or a.name)
+    return out
+
+
+def private_accesses(source: str, path: pathlib.Path) -> list[str]:
+    """``module._name`` reads in ``source`` where ``module`` is a linkacq/app module."""
+    tree = ast.parse(source)
+    aliases = _linkacq_module_aliases(tree, path)
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") \
+                and not node.attr.startswith("__"):
+            base = node.value
+            while isinstance(base, ast.Attribute):
+                base = base.value
+            if isinstance(base, ast.Name) and base.id in aliases:
+                found.append(f"line {node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_no_module_reads_another_modules_private_names():
+    offenders = [f"{p.relative_to(ROOT)} {hit}"
+                 for p in sorted([*ROOT.glob("linkacq/**/*.py"), *ROOT.glob("app/*.py")])
+                 for hit in private_accesses(p.read_text(encoding="utf-8"), p)]
+    assert not offenders, "\n".join(offenders)
+
+
+@pytest.mark.parametrize("where, snippet", [
+    # what these modules held before issue 14
+    ("linkacq/rare.py", "from . import montecarlo\nsc = montecarlo._scenario_of(scenario)"),
+    ("linkacq/cost/estimates.py", "from .. import montecarlo\nplan = montecarlo._plan(sc)"),
+    ("app/stats.py", "from app import compute\nx = compute._POOL.stats()"),
+])
+def test_the_private_access_check_catches_the_old_reads(where, snippet):
+    assert private_accesses(snippet, ROOT / where)
+
+
+#: Calls that start worker processes or derive random streams: only linkacq/runtime.py makes
+#: them (one pool builder, one seed rule).
+RUNTIME_ONLY = {"ProcessPoolExecutor", "get_context", "set_forkserver_preload", "ensure_running",
+                "Pool", "SeedSequence", "default_rng"}
+
+
+def test_pools_and_seeds_come_from_the_runtime_module_only():
+    offenders = []
+    for path in sorted([*ROOT.glob("linkacq/**/*.py"), *ROOT.glob("app/*.py")]):
+        if path == ROOT / "linkacq" / "runtime.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call):
+                f = node.func
+                name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+                if name in RUNTIME_ONLY:
+                    offenders.append(f"{path.relative_to(ROOT)}:{node.lineno} calls {name}()")
+    assert not offenders, "\n".join(offenders)
+
+
+def test_mc_package_modules_are_each_small_and_montecarlo_is_a_thin_re_export():
+    from linkacq import mc, montecarlo
+
+    sizes = {p.name: len(p.read_text(encoding="utf-8").splitlines())
+             for p in (ROOT / "linkacq" / "mc").glob("*.py")}
+    assert {"plan.py", "passages.py", "hsm.py", "nlpm.py", "lim.py", "engine.py",
+            "results.py"} <= set(sizes) and max(sizes.values()) <= MODULE_LINES_MAX, sizes
+    assert len((ROOT / "linkacq" / "montecarlo.py").read_text(encoding="utf-8").splitlines()) < 60
+    for name in montecarlo.__all__:
+        assert getattr(montecarlo, name) is getattr(mc, name), name

@@ -14,7 +14,10 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
-from linkacq import analytic, montecarlo as mc
+from linkacq import analytic, detection, mc
+from linkacq.mc import hsm, passages
+from linkacq.mc import plan as mc_plan
+from linkacq.mc.plan import EngineOptions
 from linkacq.scenario import Scenario, preset
 
 
@@ -78,7 +81,7 @@ def test_lim_high_frequency_agrees_with_uncorrelated_windows():
     approaches the product over the 2J windows (Sec. 5.3) with σ the RMS of a window mean."""
     sc = preset("M1", model="lim", track_pitch=260.0, psd_shape="blwgn", f_cut=1.0,
                 level_kind="rms", rms=80.0)
-    plan = mc._plan(sc)
+    plan = mc.plan_for(sc)
     fc = 1.0
     sigma_mean = 80.0 * math.sqrt(integrate.quad(lambda f: np.sinc(f) ** 2, 0, fc)[0] / fc)
     p = analytic.p_fail(sigma_mean, 135.0, 260.0, window_radii=plan.lim_radii)
@@ -161,7 +164,7 @@ def test_fast_scan_correlated_tracks_lower_p_fail():
     n = 3000
     sc = preset("M2", model="hsm", dof=1, scan_speed=4 * 1.4e4)
     r = run(sc, n)
-    sigma = mc._plan(sc).sigma
+    sigma = mc.plan_for(sc).sigma
     p_uc = analytic.p_fail(sigma, 25.0, 48.0)
     assert r.p_fail < 0.6 * p_uc
     assert r.p_fail < p_uc - 6 * se(p_uc, n)
@@ -173,15 +176,15 @@ def test_hsm_time_step_converged():
     import dataclasses
 
     sc = preset("M2", model="hsm", dof=2)
-    plan = mc._plan(sc)
+    plan = mc.plan_for(sc)
     fine = dataclasses.replace(plan, dt=plan.dt / 4)
     rng = np.random.default_rng(5)
     n = 3000
     p0 = rng.standard_normal((n, 2)) * sc.sigma_uc
     p0 = p0[np.hypot(*p0.T) <= plan.spiral.r_max]
     u = rng.random(len(p0))
-    a = 1 - mc._simulate_inside(plan, p0, u, np.random.default_rng(1))[0].mean()
-    b = 1 - mc._simulate_inside(fine, p0, u, np.random.default_rng(2))[0].mean()
+    a = 1 - mc.simulate_inside(plan, p0, u, np.random.default_rng(1))[0].mean()
+    b = 1 - mc.simulate_inside(fine, p0, u, np.random.default_rng(2))[0].mean()
     assert agree(a, len(p0), b, len(p0))[0]
 
 
@@ -287,26 +290,26 @@ def test_engine_agrees_with_reference(kw):
     assert 0.015 < ref.p_fail < 0.6  # a gap of 30 µrad between the R_d bands: P_fail ≈ 3-6 %
 
 
-#: Runs M2 with the LIM (40 trials) in a fresh interpreter at LIM_COV_BYTES = argv[1] and
+#: Runs M2 with the LIM (40 trials) in a fresh interpreter at lim_cov_bytes = argv[1] and
 #: prints its detection times and the growth of the peak RSS during the run [kB] (Linux: the
 #: peak, VmHWM, is reset to the current RSS by writing 5 to /proc/self/clear_refs, so the
 #: import's own peak does not hide the run's).
 _M2_LIM_CHILD = """
 import json, sys
-from linkacq import montecarlo as mc
+from linkacq import mc
 from linkacq.scenario import preset
 
 def status_kb(field):
     with open("/proc/self/status") as fh:
         return next(int(line.split()[1]) for line in fh if line.startswith(field + ":"))
 
-mc.LIM_COV_BYTES = int(sys.argv[1])
+options = mc.EngineOptions(lim_cov_bytes=int(sys.argv[1]))
 sc = preset("M2", model="lim", dof=1)
 with open("/proc/self/clear_refs", "w") as fh:
     fh.write("5")
 before = status_kb("VmRSS")
 assert status_kb("VmHWM") <= before + 1024, "the peak RSS was not reset"
-res = mc.run(sc, 40, seed=2, executor="serial")
+res = mc.run(sc, 40, seed=2, executor="serial", options=options)
 grown = status_kb("VmHWM") - before
 print(json.dumps({"trials": res.trials, "failures": res.failures,
                   "times": [float(t) for t in res.detection_times], "grown_kb": grown}))
@@ -328,7 +331,7 @@ def _m2_lim_child(cov_bytes):
 
 def test_lim_with_hundreds_of_windows_runs_in_bounded_memory():
     """M2 with the LIM has 90 windows per passage (~500 window means per trial): the per-trial
-    covariances are processed in row chunks of bounded size (montecarlo.LIM_COV_BYTES), not
+    covariances are processed in row chunks of bounded size (EngineOptions.lim_cov_bytes), not
     all at once (40 trials at once would need ~300 MB; a 1000-trial block ~7 GB).
 
     Measured in a fresh interpreter with its peak reset before the run: the peak RSS of this
@@ -364,7 +367,7 @@ def _bm2(**kw):
 
 
 def _inside_targets(sc, n, seed):
-    plan = mc._plan(sc)
+    plan = mc.plan_for(sc)
     rng = np.random.default_rng(seed)
     p0 = rng.standard_normal((n, 2)) * sc.sigma_uc
     p0 = p0[np.hypot(*p0.T) <= plan.spiral.r_max]
@@ -374,19 +377,17 @@ def _inside_targets(sc, n, seed):
 @pytest.mark.parametrize("kw", [dict(), dict(dof=1), dict(drift_per_rev=10.0),
                                 dict(sigma_uc=60.0)],
                          ids=["bm2", "1dof", "drift", "near-centre"])
-def test_hsm_pruning_and_early_exit_change_nothing_on_one_stream(kw, monkeypatch):
+def test_hsm_pruning_and_early_exit_change_nothing_on_one_stream(kw):
     """With the midpoint normals drawn for every interval (aligned stream), skipping the
     intervals the bound rules out and those after a known contact gives the same hit flags and
     first-contact times as refining the whole dt-path."""
     sc = _bm2(**kw)
     plan, p0, u = _inside_targets(sc, 1500, 3)
-    assert mc._ou_bridge(plan) is not None
-    orig = mc._hsm_tree_bucket
+    assert hsm.ou_bridge(plan) is not None
     out = {}
     for fast in (True, False):
-        monkeypatch.setattr(mc, "_hsm_tree_bucket", lambda *a, fast=fast, **k: orig(
-            *a, prune=fast, early_exit=fast, aligned=True))
-        out[fast] = mc._simulate_inside(plan, p0, u, np.random.default_rng(9))
+        opts = EngineOptions(hsm_prune=fast, hsm_early_exit=fast, hsm_aligned=True)
+        out[fast] = mc.simulate_inside(mc.plan_for(sc, opts), p0, u, np.random.default_rng(9))
     (h1, t1), (h0, t0) = out[True], out[False]
     assert 0.02 < 1 - h0.mean() < 0.98
     assert np.array_equal(h1, h0)
@@ -395,41 +396,37 @@ def test_hsm_pruning_and_early_exit_change_nothing_on_one_stream(kw, monkeypatch
 
 def test_ou_bridge_midpoint_has_the_ou_law():
     """Midpoint mean gain and sd reproduce the OU covariance exactly at every level."""
-    plan = mc._plan(_bm2())
-    br = mc._ou_bridge(plan)
+    plan = mc.plan_for(_bm2())
+    br = hsm.ou_bridge(plan)
     var = br.sigma ** 2
     for h, g, sd in zip(br.steps, br.mid_gain, br.mid_sd):
         c_half, c_full = var * math.exp(-br.rate * h / 2), var * math.exp(-br.rate * h)
         assert math.isclose(g * (var + c_full), c_half, rel_tol=1e-13)       # Cov(m, x_a)
         assert math.isclose(g * g * 2 * (var + c_full) + sd * sd, var, rel_tol=1e-12)  # Var(m)
     # the neglected probability per unrefined interval is negligible
-    assert 2 * plan.dof * math.exp(-2 * mc.HSM_BRIDGE_Z ** 2) < 1e-15
+    assert 2 * plan.dof * math.exp(-2 * hsm.HSM_BRIDGE_Z ** 2) < 1e-15
 
 
-def test_hsm_exclusion_bound_is_not_vacuous(monkeypatch):
+def test_hsm_exclusion_bound_is_not_vacuous():
     """With a far too small bridge allowance (z = 0.3) pruning does lose contacts: the
     aligned-stream comparison above is sensitive to a wrong bound."""
     sc = _bm2()
     plan, p0, u = _inside_targets(sc, 1500, 4)
-    orig_bridge, orig = mc._ou_bridge, mc._hsm_tree_bucket
     out = {}
     for fast in (True, False):
-        monkeypatch.setattr(mc, "_ou_bridge", lambda p, fast=fast: orig_bridge(
-            p, z=0.3 if fast else mc.HSM_BRIDGE_Z))
-        monkeypatch.setattr(mc, "_hsm_tree_bucket", lambda *a, fast=fast, **k: orig(
-            *a, prune=fast, early_exit=fast, aligned=True))
-        out[fast] = mc._simulate_inside(plan, p0, u, np.random.default_rng(9))
+        opts = EngineOptions(hsm_prune=fast, hsm_early_exit=fast, hsm_aligned=True,
+                             hsm_bridge_z=0.3 if fast else hsm.HSM_BRIDGE_Z)
+        out[fast] = mc.simulate_inside(mc.plan_for(sc, opts), p0, u, np.random.default_rng(9))
     assert (out[True][0] != out[False][0]).sum() > 0
 
 
-def test_hsm_bridge_engine_agrees_with_dense_path(monkeypatch):
+def test_hsm_bridge_engine_agrees_with_dense_path():
     """BM2: the refined engine and the dense dt-path engine (independent streams) agree
     within the trial-count interval, for P_fail and the mean detection time."""
     sc = _bm2()
     n = 12000
     a = run(sc, n, 21)
-    monkeypatch.setattr(mc, "_ou_bridge", lambda plan, **k: None)
-    b = run(sc, n, 22)
+    b = run(sc, n, 22, options=EngineOptions(hsm_bridge=False))
     _assert_estimates_agree(a, b)
     assert 0.1 < a.p_fail < 0.25
 
@@ -447,11 +444,11 @@ def _assert_estimates_agree(a, b):
 def test_ou_blocks_have_the_ou_covariance():
     """The coarse OU samples of consecutive blocks (within-block filter, recursion over the
     gaps) have covariance σ² exp(−λ|Δt|) within sampling error (n = 40000 rows)."""
-    br = mc._ou_bridge(mc._plan(_bm2()))
+    br = hsm.ou_bridge(mc.plan_for(_bm2()))
     n, k, n_top = 40000, 3, 3
     span = n_top * br.steps[-1]
     start = np.array([0.0, span + 0.01, 2 * span + 0.25])[None, :].repeat(n, axis=0)
-    x = mc._ou_blocks(br, start, n_top, 2, np.random.default_rng(2))
+    x = hsm.ou_blocks(br, start, n_top, 2, np.random.default_rng(2))
     assert x.shape == (2, n, k, n_top + 1)
     t = (start[0][:, None] + br.steps[-1] * np.arange(n_top + 1)).ravel()
     want = br.sigma ** 2 * np.exp(-br.rate * np.abs(t[:, None] - t[None, :]))
@@ -468,14 +465,14 @@ def test_hsm_bridge_tests_no_sample_after_the_scan_end(monkeypatch):
     sc = _bm2(scan_radius=320.0)
     plan, p0, u = _inside_targets(sc, 1000, 5)
     seen = []
-    orig = mc.detection.hsm_first_contact
+    orig = detection.hsm_first_contact
 
     def spy(rx, ry, times, radius, valid=None):
         seen.append((times.copy(), valid.copy()))
         return orig(rx, ry, times, radius, valid)
 
-    monkeypatch.setattr(mc.detection, "hsm_first_contact", spy)
-    mc._simulate_inside(plan, p0, u, np.random.default_rng(1))
+    monkeypatch.setattr(detection, "hsm_first_contact", spy)
+    mc.simulate_inside(plan, p0, u, np.random.default_rng(1))
     times = np.concatenate([t for t, _ in seen])
     valid = np.concatenate([v for _, v in seen])[:, 0]
     assert np.all(times[:, 0] <= plan.t_end)
@@ -506,21 +503,21 @@ def _screened_scenario(key):
 
 
 @pytest.mark.parametrize("key", sorted(SCREENED))
-def test_nlpm_screening_never_drops_a_detecting_window(key, monkeypatch):
+def test_nlpm_screening_never_drops_a_detecting_window(key):
     """Screening skips the nodes of windows that provably cannot detect: on the same random
     stream, every count and detection time equals the run that simulates every window."""
     sc = _screened_scenario(key)
-    plan = mc._plan(sc)
+    plan = mc.plan_for(sc)
     assert plan.screen is not None and plan.screen_bound < 1e-12
-    _assert_screening_changes_nothing(sc, 3, 1000, 3, monkeypatch)
+    _assert_screening_changes_nothing(sc, 3, 1000, 3)
 
 
-def _assert_screening_changes_nothing(sc, blocks, trials, seed, monkeypatch):
+def _assert_screening_changes_nothing(sc, blocks, trials, seed):
     """Blocks with and without the NLPM window screening, same stream: identical results."""
     on = [mc.simulate_block(sc, b, trials, seed) for b in range(blocks)]
-    monkeypatch.setattr(mc, "NLPM_SCREEN", False)
-    off = [mc.simulate_block(sc, b, trials, seed) for b in range(blocks)]
-    monkeypatch.setattr(mc, "NLPM_SCREEN", True)
+    off_opts = EngineOptions(nlpm_screen=False)
+    assert mc.plan_for(sc, off_opts).screen is not None     # the same (lattice) path, unscreened
+    off = [mc.simulate_block(sc, b, trials, seed, off_opts) for b in range(blocks)]
     for a, c in zip(on, off):
         assert (a.failures, a.detected, a.outside_scan) == (c.failures, c.detected, c.outside_scan)
         assert np.array_equal(a.times, c.times)
@@ -529,16 +526,15 @@ def _assert_screening_changes_nothing(sc, blocks, trials, seed, monkeypatch):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("key", ["BM1", "1dof-refined"])
-def test_nlpm_screened_path_agrees_with_sampled_path(key, monkeypatch):
+def test_nlpm_screened_path_agrees_with_sampled_path(key):
     """The screened path (lattice + screening) and the general path (JitterSampler.sample at
     every node of every window) estimate the same P_fail and mean detection time."""
     sc = _screened_scenario(key)
     n = 20000
     fast = mc.run(sc, n, 21, executor="serial")
-    monkeypatch.setattr(mc._Plan, "screen", property(lambda self: None))
-    mc._plan_cached.cache_clear()
-    slow = mc.run(sc, n, 22, executor="serial")
-    mc._plan_cached.cache_clear()
+    general = EngineOptions(nlpm_lattice=False)
+    assert mc.plan_for(sc, general).screen is None
+    slow = mc.run(sc, n, 22, executor="serial", options=general)
     ok, tol = agree(fast.p_fail, fast.inside, slow.p_fail, slow.inside)
     assert ok, (fast.p_fail, slow.p_fail, tol)
     t_f, t_s = fast.detection_times, slow.detection_times
@@ -550,9 +546,9 @@ def test_screened_block_does_not_depend_on_history():
     """A block's counts are a function of (scenario, block, seed) only: the lattice factors
     (Nyquist tails, per lattice size) do not depend on what the process drew before."""
     sc = _screened_scenario("BM1")
-    mc._plan_cached.cache_clear()
+    mc_plan.plan_cache.cache_clear()
     first = mc.simulate_block(sc, 4, 300, 9)
-    mc._plan_cached.cache_clear()
+    mc_plan.plan_cache.cache_clear()
     for b in range(4):                      # other lattice sizes seen first
         mc.simulate_block(sc, b, 300, 9)
     again = mc.simulate_block(sc, 4, 300, 9)
@@ -565,27 +561,27 @@ def test_theta_near_matches_the_arc_length_inversion():
     inversion to round-off, near the centre (fallback iterations) as well as far out."""
     from linkacq.scan import theta_at_arc_length
 
-    plan = mc._plan(_screened_scenario("BM1"))
+    plan = mc.plan_for(_screened_scenario("BM1"))
     sp = plan.spiral
     t_ref = np.array([[0.0], [0.3], [5.0], [120.0], [2000.0], [plan.t_end - 40.0]])
     th_ref = sp.theta_at(t_ref)
     times = np.minimum(t_ref + np.arange(0.0, 40.0, 0.25), plan.t_end)
     exact = theta_at_arc_length(sp.speed * times, sp.pitch)
-    got = mc._theta_near(plan, times, t_ref, th_ref)
+    got = passages.theta_near(plan, times, t_ref, th_ref)
     assert np.max(np.abs(got - exact) / (1.0 + exact)) < 1e-13
 
 
-def test_simpson_steps_rounded_to_the_lattice_so_high_cut_offs_are_screened(monkeypatch):
+def test_simpson_steps_rounded_to_the_lattice_so_high_cut_offs_are_screened():
     """Fig. 10's f_cut = 2 Hz: the Simpson step used to pull the lattice step off the Nyquist
     lattice (no screening, ~0.4–0.7 s per trial); m is now rounded up to a multiple of
     T_int/Δ, and the screened run still equals the run that simulates every window."""
     sc = preset("sec5.4-300", f_cut=2.0, integration_time=1.0, dof=1)
-    plan = mc._plan(sc)
+    plan = mc.plan_for(sc)
     # ~36 tracks × 136 nodes per window: the screening bound per trial is 6e-11 here
     assert plan.screen is not None and plan.screen_bound < 1e-9
     n = plan.screen["n_t"]
     assert n == 8 and plan.steps_per_window % n == 0 and plan.steps_per_window % 2 == 0
-    _assert_screening_changes_nothing(sc, 2, 40, 5, monkeypatch)
+    _assert_screening_changes_nothing(sc, 2, 40, 5)
 
 
 @pytest.mark.parametrize("f_cut, t_int, p", [(1.4, 1.0, 5), (1.4, 2.0, 5), (0.6, 1.0, 5),
@@ -595,18 +591,18 @@ def test_lattice_refined_until_it_divides_the_integration_time(f_cut, t_int, p):
     such refinement of the Nyquist lattice (Fig. 10's 1.4 Hz points were unscreened with p = 2,
     0.08–0.16 s per trial)."""
     sc = preset("sec5.4-300", f_cut=f_cut, integration_time=t_int, dof=1)
-    plan = mc._plan(sc)
+    plan = mc.plan_for(sc)
     js = plan.sampler
     assert plan.screen is not None and js.lattice_phases == p
     assert js.step == pytest.approx(1.0 / (2.0 * f_cut * p), rel=1e-12)
     assert plan.screen["n_t"] == round(t_int / js.step) and plan.steps_per_window % plan.screen["n_t"] == 0
 
 
-def test_refined_lattice_screening_never_drops_a_detecting_window(monkeypatch):
+def test_refined_lattice_screening_never_drops_a_detecting_window():
     """Fig. 10(b), f_cut = 1.4 Hz, 2 dof (p = 5): screened == every window, same stream."""
     sc = preset("sec5.4-300", f_cut=1.4, integration_time=1.0, dof=2)
-    assert mc._plan(sc).sampler.lattice_phases == 5
-    _assert_screening_changes_nothing(sc, 2, 30, 8, monkeypatch)
+    assert mc.plan_for(sc).sampler.lattice_phases == 5
+    _assert_screening_changes_nothing(sc, 2, 30, 8)
 
 
 # --- HSM with BLWGN: the beam sampled on the exact lattice, screened -------------------------
@@ -620,8 +616,8 @@ HSM_LATTICE = {
 }
 
 
-def _hsm_blocks(sc, blocks, trials, seed):
-    return [mc.simulate_block(sc, b, trials, seed) for b in range(blocks)]
+def _hsm_blocks(sc, blocks, trials, seed, options=None):
+    return [mc.simulate_block(sc, b, trials, seed, options) for b in range(blocks)]
 
 
 def _same_blocks(x, y):
@@ -632,15 +628,14 @@ def _same_blocks(x, y):
 
 
 @pytest.mark.parametrize("key", sorted(HSM_LATTICE))
-def test_hsm_lattice_screening_changes_nothing_on_one_stream(key, monkeypatch):
+def test_hsm_lattice_screening_changes_nothing_on_one_stream(key):
     """Groups of lattice steps are skipped only where the bound proves they miss R_d: on the
     same stream every count and detection time equals the run that evaluates every step."""
     sc = Scenario(**HSM_LATTICE[key])
-    plan = mc._plan(sc)
+    plan = mc.plan_for(sc)
     assert plan.hsm_lattice
     on = _hsm_blocks(sc, 3, 600, 7)
-    monkeypatch.setattr(mc, "HSM_SCREEN", False)
-    off = _hsm_blocks(sc, 3, 600, 7)
+    off = _hsm_blocks(sc, 3, 600, 7, EngineOptions(hsm_screen=False))
     assert _same_blocks(on, off)
     assert sum(a.detected for a in on) > 0 and sum(a.failures for a in on) > 0
 
@@ -649,7 +644,7 @@ def test_hsm_lattice_screening_is_not_vacuous_and_a_wrong_bound_is_caught(monkey
     """The screening skips most groups (BM1-like geometry), and the equality test above can
     fail: dropping candidate groups at random changes the counts."""
     sc = Scenario(**HSM_LATTICE["2dof"])
-    orig = mc._hsm_lattice_screen
+    orig = hsm.hsm_lattice_screen
     share = []
 
     def spy(*a):
@@ -657,11 +652,11 @@ def test_hsm_lattice_screening_is_not_vacuous_and_a_wrong_bound_is_caught(monkey
         share.append(cand.mean())
         return cand
 
-    monkeypatch.setattr(mc, "_hsm_lattice_screen", spy)
+    monkeypatch.setattr(hsm, "hsm_lattice_screen", spy)
     ref = _hsm_blocks(sc, 2, 600, 3)
     assert 0.0 < np.mean(share) < 0.5
     rng = np.random.default_rng(0)
-    monkeypatch.setattr(mc, "_hsm_lattice_screen", lambda *a: orig(*a) & (rng.random() < 0.5))
+    monkeypatch.setattr(hsm, "hsm_lattice_screen", lambda *a: orig(*a) & (rng.random() < 0.5))
     assert not _same_blocks(ref, _hsm_blocks(sc, 2, 600, 3))
 
 
@@ -670,36 +665,34 @@ def test_hsm_lattice_screening_is_not_vacuous_and_a_wrong_bound_is_caught(monkey
 def test_hsm_lattice_step_is_a_refined_nyquist_step_no_longer_than_dt(shape, lattice):
     kw = dict(psd_shape=shape, f_cut=2.0, f_rolloff=0.05, f_low=0.01, f_high=1.0)
     sc = preset("sec5.4-150", model="hsm", dof=1, **kw)
-    plan = mc._plan(sc)
+    plan = mc.plan_for(sc)
     assert plan.hsm_lattice is lattice
     if lattice:
         p = plan.sampler.lattice_phases
         assert plan.dt == pytest.approx(1.0 / (2.0 * 2.0 * p), rel=1e-12)
         # p is the smallest refinement not coarser than the accuracy step of the dense path
         rd = plan.thresholds.detection_radius
-        dt0 = min(mc._jitter_step(plan.spectrum, rd), mc.MOTION_TOL * rd / sc.scan_speed)
+        dt0 = min(mc_plan.jitter_step(plan.spectrum, rd), mc_plan.MOTION_TOL * rd / sc.scan_speed)
         assert plan.dt <= dt0 < 1.0 / (2.0 * 2.0 * (p - 1))
 
 
 @pytest.mark.slow
-def test_hsm_lattice_path_agrees_with_dense_path(monkeypatch):
+def test_hsm_lattice_path_agrees_with_dense_path():
     """The lattice path and the general dense path (JitterSampler.sample at the same dt grid,
     interpolation kernel) estimate the same P_fail and mean detection time (independent
     streams, trial-count interval)."""
     sc = Scenario(**HSM_LATTICE["2dof"])
     n = 6000
     a = run(sc, n, 31)
-    monkeypatch.setattr(mc, "HSM_LATTICE", False)
-    b = run(sc, n, 32)
+    b = run(sc, n, 32, options=EngineOptions(hsm_lattice=False))
     _assert_estimates_agree(a, b)
     assert 0.015 < a.p_fail < 0.6
 
 
-def test_fig10_hsm_screened_at_high_jitter(monkeypatch):
+def test_fig10_hsm_screened_at_high_jitter():
     """Fig. 10(b)'s costliest HSM point (LSD 300 µrad/√Hz, f_cut 2 Hz, p = 10): screened ==
     every step on the same stream."""
     sc = preset("sec5.4-300", f_cut=2.0, model="hsm", dof=1)
-    assert mc._plan(sc).sampler.lattice_phases == 10
+    assert mc.plan_for(sc).sampler.lattice_phases == 10
     on = _hsm_blocks(sc, 1, 40, 2)
-    monkeypatch.setattr(mc, "HSM_SCREEN", False)
-    assert _same_blocks(on, _hsm_blocks(sc, 1, 40, 2))
+    assert _same_blocks(on, _hsm_blocks(sc, 1, 40, 2, EngineOptions(hsm_screen=False)))

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from linkacq import montecarlo, noise, rare
+from linkacq import mc, noise, rare
 from linkacq.scenario import Scenario
 
 
@@ -38,7 +38,7 @@ def test_bad_run_arguments(kw):
 def test_layout_matches_engine_plan():
     for sc in (lim(), lim(integration_time=0.5), lim(scan_speed=20.0)):
         lay = rare.passage_layout(sc)
-        plan = montecarlo._plan(sc)
+        plan = mc.plan_for(sc)
         assert lay.j_side == plan.lim_side
         np.testing.assert_allclose(lay.radii, plan.lim_radii)
         assert lay.t_end == pytest.approx(plan.t_end)
@@ -150,7 +150,7 @@ def test_agrees_with_plain_monte_carlo_where_affordable():
     # BR geometry at a larger RMS (P ≈ 3e-3): both estimate the same P_fail
     sc = lim(rms=50.0)
     cond = rare.conditional_lim(sc, 10000, 1, executor="process", workers=2)
-    plain = montecarlo.run(sc, 100_000, 2, executor="process", workers=2)
+    plain = mc.run(sc, 100_000, 2, executor="process", workers=2)
     lo_c, hi_c = cond.ci95
     lo_p, hi_p = plain.ci95
     half = 0.5 * (hi_c - lo_c) + 0.5 * (hi_p - lo_p)

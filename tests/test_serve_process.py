@@ -196,7 +196,7 @@ def test_killed_linkacq_serve_takes_its_server_and_workers_along(tmp_path):
 def test_stop_signal_ends_a_busy_server_and_its_workers(tmp_path, page, sig):
     # the real engine, LIM on the default link: ~0.1 s per trial, so a batch's first block keeps
     # a worker busy far longer than this test
-    served = Served(tmp_path, env={"LINKACQ_MC": "linkacq.montecarlo:run"})
+    served = Served(tmp_path, env={"LINKACQ_MC": "linkacq.mc:run"})
     try:
         page.goto(served.base + "/main?model=lim", timeout=120_000)
         worker = _wait(lambda: next((w for w in served.workers() if sum(w.cpu_times()[:2]) > 0.3),

@@ -1,6 +1,6 @@
 """The dashboard scheduler with its real process pool: a cancelled job that is inside a long
 Monte Carlo block is killed with its worker, and the other sessions' work carries on; the real
-engine's points equal ``linkacq.montecarlo.run``'s; workers are warm whoever started the fork
+engine's points equal ``linkacq.mc.run``'s; workers are warm whoever started the fork
 server."""
 
 import json
@@ -16,7 +16,7 @@ import psutil
 import pytest
 
 from app import fakemc, scheduler
-from linkacq import montecarlo
+from linkacq import mc
 from linkacq.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,7 +95,7 @@ def test_stale_running_job_is_killed_and_others_are_requeued(pool_sched):
 
 
 def test_real_engine_points_equal_the_library_with_targets_outside_the_scan():
-    """Process pool + linkacq.montecarlo:run: a point is failures / trials inside the scan.
+    """Process pool + linkacq.mc:run: a point is failures / trials inside the scan.
 
     scan_radius 1500 µrad (σ_uc = 872 µrad: ~23 % of the targets outside), pitch 400, no
     jitter. The point's counts are the sum of its batches, each one library run with the
@@ -103,7 +103,7 @@ def test_real_engine_points_equal_the_library_with_targets_outside_the_scan():
     """
     sc = Scenario(scan_radius=1500.0, track_pitch=400.0, lsd=0.0)
     spec = sc.to_spec()
-    sched = scheduler.Scheduler(max_workers=1, run="linkacq.montecarlo:run")
+    sched = scheduler.Scheduler(max_workers=1, run="linkacq.mc:run")
     try:
         s = sched.open_session(None)
         s.start([(math.nan, spec)], 2000, seed=5, max_batches=2, first_batch=2000)
@@ -112,7 +112,7 @@ def test_real_engine_points_equal_the_library_with_targets_outside_the_scan():
     finally:
         sched.shutdown()
     key = json.dumps(spec, sort_keys=True)
-    libs = [montecarlo.run(sc, 2000, scheduler.batch_seed(5, key, b), executor="serial")
+    libs = [mc.run(sc, 2000, scheduler.batch_seed(5, key, b), executor="serial")
             for b in range(2)]
     f = sum(r.failures for r in libs)
     n = sum(r.trials for r in libs)
@@ -120,7 +120,7 @@ def test_real_engine_points_equal_the_library_with_targets_outside_the_scan():
     assert (pt["failures"], pt["trials"], pt["outside"], pt["inside"]) == (f, n, o, n - o)
     assert o > 0 and pt["p_fail"] != f / n  # the scenario does discriminate the two estimates
     assert pt["p_fail"] == f / (n - o)
-    assert (pt["ci_low"], pt["ci_high"]) == montecarlo.wilson_interval(f, n - o)
+    assert (pt["ci_low"], pt["ci_high"]) == mc.wilson_interval(f, n - o)
     assert pt["p_outside"] == o / n
     # one batch alone is exactly one library run's result
     assert libs[0].p_fail == libs[0].failures / (2000 - libs[0].outside_scan)
@@ -136,7 +136,7 @@ def test_workers_are_warm_when_another_pool_started_the_fork_server():
         mp.set_forkserver_preload([])  # someone else's fork server, nothing preloaded
         forkserver.ensure_running()
         from app import fakemc, scheduler
-        s = scheduler.Scheduler(max_workers=1, run="linkacq.montecarlo:run")
+        s = scheduler.Scheduler(max_workers=1, run="linkacq.mc:run")
         s.warm_up()
         print(json.dumps(s._executor.submit(fakemc.imported, {names!r}).result(timeout=60)))
         s.shutdown()

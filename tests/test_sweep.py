@@ -1,4 +1,4 @@
-"""Sweeps: analytic columns = library values, MC column = montecarlo.run at the point seed, files."""
+"""Sweeps: analytic columns = library values, MC column = mc.run at the point seed, files."""
 
 import json
 import math
@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from linkacq import analytic, montecarlo, scenario, sweep
+from linkacq import analytic, mc, scenario, sweep
 
 TRIALS, SEED = 2000, 7
 
@@ -40,13 +40,13 @@ def test_grid_and_analytic_columns_equal_the_library(base, result):
             analytic.correlated_track_p_fail(row["analytic_p_fail"], s["rho_T_rev"]), rel=1e-12)
 
 
-def test_mc_column_equals_montecarlo_run_at_the_point_seed(result):
+def test_mc_column_equals_mc_run_at_the_point_seed(result):
     for k, row in enumerate(result.rows):
         assert row["seed"] == sweep.point_seed(SEED, (row["i"], row["j"]))
-        mc = montecarlo.run(result.scenario_at(k), TRIALS, row["seed"], executor="serial")
+        res = mc.run(result.scenario_at(k), TRIALS, row["seed"], executor="serial")
         assert (row["trials"], row["failures"], row["outside_scan"]) == \
-               (mc.trials, mc.failures, mc.outside_scan)
-        assert row["p_fail"] == mc.p_fail and (row["ci95_lo"], row["ci95_hi"]) == mc.ci95
+               (res.trials, res.failures, res.outside_scan)
+        assert row["p_fail"] == res.p_fail and (row["ci95_lo"], row["ci95_hi"]) == res.ci95
     assert len({r["seed"] for r in result.rows}) == len(result.rows)
 
 

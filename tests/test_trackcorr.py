@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.special import ndtr
 
-from linkacq import analytic, montecarlo, spectra
+from linkacq import analytic, mc, spectra
 from linkacq import trackcorr as T
 from linkacq.scenario import preset
 
@@ -160,7 +160,7 @@ def test_lim_with_correlated_tracks_and_windows_matches_mc(factor, dof):
     # windows partly decorrelated — neither limit holds
     sc = m2.replace(scan_speed=g, model="lim", dof=dof, integration_time=m2.detection_radius / g)
     p = T.scenario_p_fail(sc)
-    res = montecarlo.run(sc, 20_000, 3, executor="serial")
+    res = mc.run(sc, 20_000, 3, executor="serial")
     lo, hi = _interval(res)
     assert lo <= p <= hi
     # the heuristic and Eq. 6 are outside (why this model exists)
@@ -179,7 +179,7 @@ def test_hsm_frozen_model_bounds_mc_and_meets_it_at_high_speed(dof):
         sc = m2.replace(scan_speed=m2.scan_speed * factor, dof=dof)
         p = T.p_fail(float(sp.rms()), sc.detection_radius, sc.track_pitch, sp, sc.sigma_uc,
                      sc.scan_speed, r_max=sc.r_max)
-        res = montecarlo.run(sc, 20_000, 5, executor="serial")
+        res = mc.run(sc, 20_000, 5, executor="serial")
         lo, hi = _interval(res)
         assert lo <= p
         if factor == 8.0:
