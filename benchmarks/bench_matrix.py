@@ -153,7 +153,7 @@ def _reference_rate(sc, budget):
 
 
 def run_cell(name, geometry, kw, budget, parallel, with_reference):
-    from linkacq import mc
+    from linkacq import mc, runtime
     from linkacq.scenario import preset
 
     sc = preset(geometry, **kw)
@@ -172,7 +172,7 @@ def run_cell(name, geometry, kw, budget, parallel, with_reference):
         row["ref_rate"], row["ref_cut"] = _reference_rate(sc, budget)
     if parallel:
         cores = os.cpu_count() or 1
-        pool = mc.ProcessExecutor(cores)
+        pool = runtime.ProcessExecutor(cores)
         spec = sc.to_spec()
         list(pool.imap(mc.simulate_block, [(spec, 10**6 + i, 5, 0) for i in range(2 * cores)]))
         trials = max(200, int(row["rate_1"] * budget * cores))

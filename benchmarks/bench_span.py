@@ -30,7 +30,7 @@ import time
 import numpy as np
 import scipy.fft as sfft
 
-from linkacq import mc
+from linkacq import mc, runtime
 from linkacq import noise
 from linkacq.scenario import preset
 
@@ -67,7 +67,7 @@ def groups(js, calls):
     return out
 
 
-@mc.deterministic_blas                   # one BLAS thread, as in the engine's blocks
+@runtime.deterministic_blas                   # one BLAS thread, as in the engine's blocks
 def replay(js, calls, reps=2):
     """CPU time [s] of the lattice, of its normals alone and of one FFT pass, all calls."""
     rng = np.random.default_rng(1)

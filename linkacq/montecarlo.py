@@ -8,9 +8,9 @@ app, tests, benchmarks and scripts imports the new modules.
 """
 
 from .mc import (BLOCK_TRIALS, HIST_BINS, RAW_TIMES_MAX_TRIALS, STREAM_VERSION, TAIL_SIGMA,
-                 BlockCounts, EngineOptions, FuturesExecutor, MCResult, ProcessExecutor,
-                 SerialExecutor, deterministic_blas, resolve_executor, run, simulate_block,
-                 watch_parent, wilson_interval)
+                 BlockCounts, EngineOptions, MCResult, run, simulate_block, wilson_interval)
+from .runtime import (FuturesExecutor, ProcessExecutor, SerialExecutor, deterministic_blas,
+                      resolve_executor, watch_parent)
 
 __all__ = [
     "BLOCK_TRIALS",

@@ -38,7 +38,8 @@ Reproducibility (docs/conventions.md)
 --------------------------------
 Trials come in blocks of :data:`linkacq.runtime.BLOCK_TRIALS`; block b draws from
 :func:`linkacq.runtime.block_rng` = ``default_rng(SeedSequence(seed, spawn_key=(b,)))``;
-per-group sums are concatenated in block order, so (scenario, trials, seed) gives the identical estimate on any executor / worker count.
+per-group sums are concatenated in block order, so (scenario, trials, seed) gives the identical
+estimate on any executor / worker count.
 """
 
 from __future__ import annotations
@@ -373,7 +374,7 @@ def conditional_lim(scenario, trials: int, seed: int = 0, *, executor=None, work
         Non-negative; (scenario, trials, seed) fixes the estimate on any executor.
     executor : None, "serial", "process" or executor object
         None = "process" (a local pool of ``workers``, default all cores); objects with
-        ``imap(fn, tasks)`` (e.g. from :func:`linkacq.distributed.make_executor`) or ``submit``.
+        ``imap(fn, tasks)`` (e.g. from :func:`linkacq.runtime.make_executor`) or ``submit``.
     progress : callable, optional
         ``progress(done_trials, total_trials, partial_result)`` after each block, in order.
     cancel : callable or threading.Event, optional

@@ -357,7 +357,7 @@ def run(base, axes, trials: int = 0, seed: int = 0, *, executor="process", worke
     seed : int, optional
         Sweep seed; each point's seed is :func:`point_seed` ``(seed, grid indices)``.
     executor : str or executor object, optional
-        A spec for :func:`linkacq.distributed.make_executor` (``"process"``, ``"serial"``,
+        A spec for :func:`linkacq.runtime.make_executor` (``"process"``, ``"serial"``,
         ``"local"``, ``"tcp://host:port"``), made once and closed at the end, or an executor
         object (left open), reused for every point.
     workers : int, optional
@@ -419,9 +419,7 @@ def run(base, axes, trials: int = 0, seed: int = 0, *, executor="process", worke
     ex, owned = None, False
     if trials > 0:
         if isinstance(executor, str):
-            from .distributed import make_executor
-
-            ex, owned = make_executor(executor, workers), True
+            ex, owned = runtime.make_executor(executor, workers), True
             result.executor = executor
         else:
             ex = executor

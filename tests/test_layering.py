@@ -255,7 +255,7 @@ def test_pools_and_seeds_come_from_the_runtime_module_only():
 
 
 def test_mc_package_modules_are_each_small_and_montecarlo_is_a_thin_re_export():
-    from linkacq import mc, montecarlo
+    from linkacq import mc, montecarlo, runtime
 
     sizes = {p.name: len(p.read_text(encoding="utf-8").splitlines())
              for p in (ROOT / "linkacq" / "mc").glob("*.py")}
@@ -263,4 +263,4 @@ def test_mc_package_modules_are_each_small_and_montecarlo_is_a_thin_re_export():
             "results.py"} <= set(sizes) and max(sizes.values()) <= MODULE_LINES_MAX, sizes
     assert len((ROOT / "linkacq" / "montecarlo.py").read_text(encoding="utf-8").splitlines()) < 60
     for name in montecarlo.__all__:
-        assert getattr(montecarlo, name) is getattr(mc, name), name
+        assert getattr(montecarlo, name) is getattr(mc, name, getattr(runtime, name)), name

@@ -9,7 +9,7 @@ exact-LIM values, claim evaluations or the rendering failed.  The data and the c
 are drawn by ``python -m app.figures_render DIR`` in a subprocess, so that the core package
 never imports a plotting library.  ``--quick`` uses few points and trials (a few minutes on two
 cores); the default uses 6E4 trials per Monte Carlo point, as the seed.  The Monte Carlo runs
-on the executor of :func:`linkacq.distributed.make_executor` named by ``--executor`` (or
+on the executor of :func:`linkacq.runtime.make_executor` named by ``--executor`` (or
 ``--dask``): a local process pool by default, a Dask LocalCluster or a remote scheduler; the
 counts do not depend on it.
 """
@@ -105,7 +105,7 @@ def parse_spec_or_error(parse, spec, flag):
 
 def _open_executor(spec, workers, flag):
     """make_executor(spec) with connection/installation problems as one-line CLI errors."""
-    from ..distributed import make_executor
+    from ..runtime import make_executor
 
     try:
         return make_executor(spec, workers)

@@ -169,7 +169,7 @@ def _run(args) -> int:
     show = args.progress or (args.trials > 0 and sys.stderr.isatty())
     ex = None
     if args.trials > 0:
-        from ..distributed import make_executor
+        from ..runtime import make_executor
 
         try:
             ex = make_executor(spec, args.workers)

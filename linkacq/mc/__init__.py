@@ -29,8 +29,7 @@ Reproducibility (docs/conventions.md): (scenario, trials, seed) gives identical 
 executor or number of workers; :data:`STREAM_VERSION` names the layout of the random streams.
 """
 
-from ..runtime import (BLOCK_TRIALS, FuturesExecutor, ProcessExecutor, SerialExecutor,
-                       deterministic_blas, resolve_executor, watch_parent)
+from ..runtime import BLOCK_TRIALS
 from .engine import STREAM_VERSION, run, simulate_block, simulate_inside
 from .plan import TAIL_SIGMA, EngineOptions, Plan, plan_for, scenario_of
 from .results import HIST_BINS, RAW_TIMES_MAX_TRIALS, BlockCounts, MCResult, wilson_interval
@@ -42,19 +41,13 @@ __all__ = [
     "TAIL_SIGMA",
     "BlockCounts",
     "EngineOptions",
-    "FuturesExecutor",
     "MCResult",
     "Plan",
-    "ProcessExecutor",
     "STREAM_VERSION",
-    "SerialExecutor",
-    "deterministic_blas",
     "plan_for",
-    "resolve_executor",
     "run",
     "scenario_of",
     "simulate_block",
     "simulate_inside",
-    "watch_parent",
     "wilson_interval",
 ]
