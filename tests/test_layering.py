@@ -263,4 +263,5 @@ def test_mc_package_modules_are_each_small_and_montecarlo_is_a_thin_re_export():
             "results.py"} <= set(sizes) and max(sizes.values()) <= MODULE_LINES_MAX, sizes
     assert len((ROOT / "linkacq" / "montecarlo.py").read_text(encoding="utf-8").splitlines()) < 60
     for name in montecarlo.__all__:
-        assert getattr(montecarlo, name) is getattr(mc, name, getattr(runtime, name)), name
+        home = mc if hasattr(mc, name) else runtime
+        assert getattr(montecarlo, name) is getattr(home, name), name
