@@ -502,7 +502,7 @@ class MCSession:
                 pass
 
     def results(self) -> list[dict]:
-        """Current points, estimated exactly as :class:`linkacq.montecarlo.MCResult`.
+        """Current points, estimated exactly as :class:`linkacq.mc.MCResult`.
 
         Per point: ``x``, ``label``, ``batches``; ``trials`` (all trials run), ``outside``
         (targets outside the scan, R > R_max), ``inside`` = trials − outside, ``p_outside`` =

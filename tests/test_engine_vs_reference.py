@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import pytest
 
-from linkacq import montecarlo as mc
+from linkacq import mc
 from linkacq import reference
 from linkacq.scenario import Scenario
 
