@@ -10,8 +10,9 @@
   poll between Monte Carlo blocks (``mc.run(..., cancel=...)``), so stale work stops
   within one block.
 * Reproducibility: the seed of batch b of a point is derived from (MC seed, point scenario, b)
-  with numpy SeedSequence (:func:`linkacq.runtime.derived_seed`), and a point's displayed counts are the sum of its *contiguous*
-  completed batches 0..k−1 — the same share link and seed show the same points.
+  with numpy SeedSequence (:func:`linkacq.runtime.derived_seed`), and a point's displayed
+  counts are the sum of its *contiguous* completed batches 0..k−1 — the same share link and
+  seed show the same points.
 
 ``LINKACQ_MC`` selects the run function as ``module:function`` (default
 ``linkacq.mc:run``; ``fake`` = :func:`app.fakemc.run`, a stand-in for tests).
@@ -376,10 +377,11 @@ class Scheduler:
                         proc.kill()
                     except Exception:
                         pass
-            ex.shutdown(wait=False, cancel_futures=True)
         dask, self._dask = self._dask, None
-        if dask is not None:
+        if dask is not None:  # Dask's executor has no cancel_futures: its client closes it
             dask.close()
+        elif ex is not None:
+            ex.shutdown(wait=False, cancel_futures=True)
 
 
 class MCSession:

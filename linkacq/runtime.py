@@ -17,9 +17,10 @@ One module shared by every caller that runs blocks of trials — :func:`linkacq.
 * **Seeds** come from ONE rule, :func:`seed_sequence`: ``SeedSequence(seed, spawn_key=key)``.
   Block b of a run draws from :func:`block_rng` ``(seed, b)``; integer counts are summed in
   block order, so (scenario, trials, seed) gives identical counts on every executor
-  (docs/conventions.md, "Reproducibility").  Two older derivations (figure points, dashboard
-  batches) are kept as the documented ``mix="entropy"`` variant so that their stored and shared
-  numbers do not change.
+  (docs/conventions.md, "Reproducibility").  Sweep points and QMC scrambles use the same rule;
+  the older derivation of figure points and dashboard batches is kept as the documented
+  ``mix="entropy"`` variant (and :func:`derived_seed`'s ``form``) so that their stored and
+  shared numbers do not change.
 * **Cancel**: a callable or a :class:`threading.Event`, checked between blocks
   (:func:`is_cancelled`).
 * **BLAS**: :func:`deterministic_blas` runs a block with one BLAS thread (LAPACK rounds
@@ -46,8 +47,8 @@ __all__ = [
     "BLAS_THREAD_VARS", "BLOCK_TRIALS", "ENTROPY", "FuturesExecutor", "MALLOC_VARS",
     "PARENT_POLL_S", "ProcessExecutor", "SPAWN", "SerialExecutor", "block_rng", "check_run_args",
     "check_workers", "derived_seed", "deterministic_blas", "generator", "is_cancelled",
-    "make_executor", "pool_context", "process_pool", "resolve_executor", "run_blocks",
-    "seed_sequence", "watch_parent",
+    "make_executor", "one_blas_thread", "pool_context", "process_pool", "resolve_executor",
+    "run_blocks", "seed_sequence", "watch_parent",
 ]
 
 #: Trials per block: the unit of seeding and of work shipped to a worker (part of the
@@ -62,8 +63,9 @@ BLOCK_TRIALS = 1000
 #: whole-scan reference, sweep points, QMC scrambles).
 SPAWN = "spawn"
 #: ``SeedSequence([seed, *key])``: the derivation of the figure points' and the dashboard
-#: batches' seeds, older than the rule; kept so that stored points (``linkacq figures``
-#: resumes from them) and shared dashboard links keep their numbers.
+#: batches' seeds (and of the dashboard's display-only draws: app/geometry.py, app/fakemc.py),
+#: older than the rule; kept so that stored points (``linkacq figures`` resumes from them) and
+#: shared dashboard links keep their numbers.
 ENTROPY = "entropy"
 
 
@@ -186,8 +188,18 @@ def _one_blas_thread(delta: int) -> None:
             _BLAS_STATE["limiter"] = None
 
 
+@contextlib.contextmanager
+def one_blas_thread():
+    """One BLAS thread in this process inside the ``with`` (reference-counted, thread-safe)."""
+    _one_blas_thread(+1)
+    try:
+        yield
+    finally:
+        _one_blas_thread(-1)
+
+
 def deterministic_blas(fn):
-    """Run ``fn`` with one BLAS thread.
+    """Run ``fn`` with one BLAS thread (:func:`one_blas_thread`).
 
     LAPACK's blocked factorisations (the Cholesky of window-mean covariances) round
     differently with different thread counts, so without this a block computed in-process
@@ -197,11 +209,8 @@ def deterministic_blas(fn):
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        _one_blas_thread(+1)
-        try:
+        with one_blas_thread():
             return fn(*args, **kwargs)
-        finally:
-            _one_blas_thread(-1)
 
     return wrapper
 

@@ -234,10 +234,10 @@ def test_the_private_access_check_catches_the_old_reads(where, snippet):
     assert private_accesses(snippet, ROOT / where)
 
 
-#: Calls that start worker processes or derive random streams: only linkacq/runtime.py makes
-#: them (one pool builder, one seed rule).
+#: Calls that start worker processes, derive random streams or limit BLAS threads: only
+#: linkacq/runtime.py makes them (one pool builder, one seed rule, one BLAS limit).
 RUNTIME_ONLY = {"ProcessPoolExecutor", "get_context", "set_forkserver_preload", "ensure_running",
-                "Pool", "SeedSequence", "default_rng"}
+                "Pool", "SeedSequence", "default_rng", "threadpool_limits"}
 
 
 def test_pools_and_seeds_come_from_the_runtime_module_only():

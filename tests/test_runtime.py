@@ -149,3 +149,42 @@ def _mark(value):
 
 def _state():
     return [t.name for t in threading.enumerate()], _MARK
+
+
+# --- the dashboard's Dask client comes from the same factory -------------------------------------
+@pytest.mark.timeout(180)
+def test_dashboard_scheduler_on_dask_gets_its_client_from_make_executor(monkeypatch):
+    """LINKACQ_DASK: the scheduler's client is runtime.make_executor's (workers waited for,
+    versions checked), its points are the library's, and shutdown closes the client."""
+    dd = pytest.importorskip("distributed")
+    import json
+    import math
+    import time
+
+    from app import scheduler
+
+    made = []
+    real = runtime.make_executor
+    monkeypatch.setattr(runtime, "make_executor", lambda *a, **k: made.append(real(*a, **k))
+                        or made[-1])
+    sc = Scenario(scan_radius=1500.0, track_pitch=400.0, lsd=0.0)
+    spec = sc.to_spec()
+    with dd.LocalCluster(n_workers=1, processes=True, threads_per_worker=1,
+                         dashboard_address=None) as cluster:
+        monkeypatch.setenv("LINKACQ_DASK", cluster.scheduler_address)
+        sched = scheduler.Scheduler(max_workers=1, run="linkacq.mc:run")
+        try:
+            s = sched.open_session(None)
+            s.start([(math.nan, spec)], 1000, seed=5, max_batches=1, first_batch=1000)
+            deadline = time.monotonic() + 120  # a hang bound, not a timing
+            while s.busy and time.monotonic() < deadline:
+                time.sleep(0.1)
+            (pt,) = s.results()
+            assert len(made) == 1 and made[0].client.status == "running"
+        finally:
+            sched.shutdown()
+        assert made[0].client.status == "closed"
+    lib = mc.run(sc, 1000, scheduler.batch_seed(5, json.dumps(spec, sort_keys=True), 0),
+                 executor="serial")
+    assert (pt["failures"], pt["trials"], pt["outside"]) == (lib.failures, lib.trials,
+                                                              lib.outside_scan)

@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import threadpoolctl
 from scipy.special import ndtr, ndtri
 from scipy.stats import qmc
 
@@ -233,7 +232,7 @@ def _markov_chain(xs_sigma, rd_sigma, d_sigma, rho, k_sorted, n_cells):
     miss = 1.0 - np.clip(cover, 0.0, 1.0)  # (tracks, P, cells), cell-averaged indicators
     p0 = np.diff(ndtr(edges))
     out = np.empty((np.size(rho), xs_sigma.size))
-    with threadpoolctl.threadpool_limits(1, user_api="blas"):  # small products: threads cost
+    with runtime.one_blas_thread():  # small products: threads cost
         _propagate(out, p0, miss, xc, edges, np.atleast_1d(rho))
     return out
 
