@@ -155,7 +155,7 @@ def _run(args) -> int:
             raise CLIError(f"--param{suffix} {name}: give --values{suffix}, --linspace{suffix} "
                            f"or --logspace{suffix}")
         try:
-            axes.append(sweep._axis(name, values))
+            axes.append(sweep.make_axis(name, values))
         except ValueError as exc:
             raise CLIError(f"--param{suffix} {name}: {exc}") from None
     if args.out is not None:
@@ -169,7 +169,7 @@ def _run(args) -> int:
     show = args.progress or (args.trials > 0 and sys.stderr.isatty())
     ex = None
     if args.trials > 0:
-        from ..distributed import make_executor
+        from ..runtime import make_executor
 
         try:
             ex = make_executor(spec, args.workers)

@@ -7,10 +7,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import threadpoolctl
 from scipy.special import ndtr, ndtri
 from scipy.stats import qmc
 
+from .. import runtime
 from ..correlated import sov_miss as _sov_miss
 
 
@@ -175,9 +175,9 @@ def p_miss_linearised(x_t, sigma, detection_radius, pitch, corr, n_tracks):
 
 
 def _sobol(dim, log2_n, scrambles):
-    seeds = np.random.SeedSequence(QMC_SEED).spawn(scrambles)
-    return np.stack([qmc.Sobol(dim, scramble=True, rng=np.random.default_rng(sd))
-                     .random_base2(log2_n) for sd in seeds])
+    # scramble i: SeedSequence(QMC_SEED, spawn_key=(i,)) = SeedSequence(QMC_SEED).spawn(...)[i]
+    return np.stack([qmc.Sobol(dim, scramble=True, rng=runtime.generator(QMC_SEED, i))
+                     .random_base2(log2_n) for i in range(scrambles)])
 
 
 def p_miss_qmc(x_t, sigma, detection_radius, pitch, corr, n_tracks, log2_points=QMC_LOG2,
@@ -232,7 +232,7 @@ def _markov_chain(xs_sigma, rd_sigma, d_sigma, rho, k_sorted, n_cells):
     miss = 1.0 - np.clip(cover, 0.0, 1.0)  # (tracks, P, cells), cell-averaged indicators
     p0 = np.diff(ndtr(edges))
     out = np.empty((np.size(rho), xs_sigma.size))
-    with threadpoolctl.threadpool_limits(1, user_api="blas"):  # small products: threads cost
+    with runtime.one_blas_thread():  # small products: threads cost
         _propagate(out, p0, miss, xc, edges, np.atleast_1d(rho))
     return out
 
