@@ -696,3 +696,18 @@ def test_fig10_hsm_screened_at_high_jitter():
     assert mc.plan_for(sc).sampler.lattice_phases == 10
     on = _hsm_blocks(sc, 1, 40, 2)
     assert _same_blocks(on, _hsm_blocks(sc, 1, 40, 2, EngineOptions(hsm_screen=False)))
+
+
+def test_covariance_error_is_the_largest_bound_of_the_blocks_and_reaches_the_json():
+    from linkacq.mc.results import BlockCounts, MCResult
+
+    res = MCResult(trials=0, failures=0, outside_scan=0, detected=0, seed=0, scenario={},
+                   model="hsm")
+    for err in (2e-6, 7e-5, 0.0):
+        res.add(BlockCounts(block_index=0, trials=10, failures=1, outside_scan=0, detected=9,
+                            time_sum=0.0, time_hist=np.zeros(mc.HIST_BINS, np.int64),
+                            times=np.zeros(0), covariance_error=err), keep_times=False)
+    assert res.covariance_error == 7e-5
+    assert res.to_dict()["covariance_error"] == 7e-5
+    exact = run(Scenario(psd_shape="lorentz", f_rolloff=0.05, model="hsm"), 50)
+    assert exact.covariance_error == 0.0  # the OU path samples exactly

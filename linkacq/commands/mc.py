@@ -97,7 +97,8 @@ def _run(args) -> int:
     d = res.to_dict()
     out = {"estimator": "plain"}
     out.update({k: d[k] for k in ("trials", "failures", "p_fail", "ci95", "outside_scan",
-                                  "detected", "seed", "model", "elapsed_s", "tail_bound")})
+                                  "detected", "seed", "model", "elapsed_s", "tail_bound",
+                                  "covariance_error")})
     out["trials_per_s"] = res.trials / res.elapsed_s if res.elapsed_s > 0 else None
     out["scenario"] = d["scenario"]
     if args.times:
@@ -109,6 +110,9 @@ def _run(args) -> int:
                 f"failures {res.failures} of {res.inside} trials inside the scan "
                 f"({res.outside_scan} outside R_max, {res.trials} in all)\n"
                 f"model {res.model}, seed {res.seed}, {res.elapsed_s:.2f} s")
+        if res.covariance_error > 0:
+            text += (f"\nsampled jitter covariance within {res.covariance_error:.2g} σ² of the "
+                     "exact one (covariance_error)")
     emit(out, args, text)
     return 0
 
@@ -138,5 +142,8 @@ def _run_conditional(args, scenario) -> int:
                 f"conditional estimator over {res.trials} draws ({res.groups} target angles), "
                 f"variance reduction {res.variance_reduction:.4g} vs plain MC\n"
                 f"model {res.model}, seed {res.seed}, {res.elapsed_s:.2f} s")
+        if res.covariance_error > 0:
+            text += (f"\nsampled jitter covariance within {res.covariance_error:.2g} σ² of the "
+                     "exact one (covariance_error)")
     emit(out, args, text)
     return 0

@@ -93,7 +93,8 @@ def simulate_block(scenario, block_index: int, n_trials: int, seed: int,
     n_hit = int(hit.sum())
     return BlockCounts(block_index=int(block_index), trials=int(n_trials),
                        failures=n_in - n_hit, outside_scan=int(n_trials - n_in), detected=n_hit,
-                       time_sum=float(times.sum()), time_hist=hist, times=times)
+                       time_sum=float(times.sum()), time_hist=hist, times=times,
+                       covariance_error=plan.covariance_error)
 
 
 def run(scenario, trials: int, seed: int = 0, *, executor="process", workers=None,

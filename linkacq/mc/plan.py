@@ -346,6 +346,12 @@ class Plan:
         return self.velocity != (0.0, 0.0) or self.radial_velocity != 0.0
 
     @property
+    def covariance_error(self) -> float:
+        """Bound [σ²] on the covariance error of the sampled jitter at any two sample times of
+        a trial (issue 14): 0.0 while every path samples exactly."""
+        return 0.0
+
+    @property
     def tail_bound(self) -> float:
         from scipy.special import ndtr
 

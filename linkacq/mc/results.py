@@ -44,6 +44,9 @@ class BlockCounts:
     time_sum: float
     time_hist: np.ndarray
     times: np.ndarray  # detection times of the detected trials, in trial order
+    #: bound [σ²] on |covariance of the sampled jitter − exact covariance| at any two sample
+    #: times of the block (0: exact sampling; see ``Plan.covariance_error``)
+    covariance_error: float = 0.0
 
 
 @dataclass
@@ -54,6 +57,9 @@ class MCResult:
     and never mixed into the jitter failure probability.  ``ci95`` is the Wilson 95 % interval.
     Detection times [s] are summarised in bounded memory: count, mean, a histogram with
     ``HIST_BINS`` bins over [0, t_end] and, up to ``RAW_TIMES_MAX_TRIALS`` trials, the raw times.
+    ``covariance_error`` [σ²] bounds, over every block, how far the covariance of the jitter
+    the engine sampled is from the spectrum's exact covariance at any two sample times of a
+    trial (0 where the sampling is exact; approximations are used only within 1e-3 σ²).
     """
 
     trials: int
@@ -72,6 +78,7 @@ class MCResult:
     detection_time_bins: np.ndarray = field(default_factory=lambda: np.zeros(HIST_BINS + 1))
     detection_time_hist: np.ndarray = field(default_factory=lambda: np.zeros(HIST_BINS, np.int64))
     detection_times: np.ndarray | None = None
+    covariance_error: float = 0.0
 
     @property
     def inside(self) -> int:
@@ -107,6 +114,7 @@ class MCResult:
         self.detected += c.detected
         self.detection_time_sum += c.time_sum
         self.detection_time_hist = self.detection_time_hist + c.time_hist
+        self.covariance_error = max(self.covariance_error, c.covariance_error)
         if keep_times:
             self.detection_times = np.concatenate([self.detection_times, c.times])
 
@@ -131,6 +139,7 @@ class MCResult:
             "requested_trials": self.requested_trials,
             "block_trials": self.block_trials,
             "tail_bound": self.tail_bound,
+            "covariance_error": self.covariance_error,
             "scenario": self.scenario,
             "detection_time": {
                 "count": self.detected,
