@@ -142,8 +142,5 @@ def _run_conditional(args, scenario) -> int:
                 f"conditional estimator over {res.trials} draws ({res.groups} target angles), "
                 f"variance reduction {res.variance_reduction:.4g} vs plain MC\n"
                 f"model {res.model}, seed {res.seed}, {res.elapsed_s:.2f} s")
-        if res.covariance_error > 0:
-            text += (f"\nsampled jitter covariance within {res.covariance_error:.2g} σ² of the "
-                     "exact one (covariance_error)")
     emit(out, args, text)
     return 0
