@@ -252,15 +252,23 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         sizes["windows per trial"] = n
         trial_bytes += 20.0 * _F8 * n
         trial_work += _WORK_UNIT * n
-        if plan.spectrum is not None:  # one n × n covariance and its factor per trial
+        lim = None if plan.spectrum is None else _lim_sampler(plan)
+        path = plan.options.lim_path
+        if lim is not None and (path == "cholesky" or lim.cholesky(n, path)):
+            # one n × n covariance and its factor per trial
             rows = max(1.0, math.floor(plan.options.lim_cov_bytes / (3.0 * _F8 * n * n)))
             chunk_bytes = min(b, rows) * _BYTES_COV * n * n
             # each entry needs C(τ) at a few lags: one piece sum each for a numerical ACF
             trial_work += (n ** 3 / _FLOPS_PER_UNIT
                            + 10.0 * n * n * plan.spectrum.autocovariance_cost())
-    sampler = plan.sampler if plan.model != "lim" else None
+        elif lim is not None:
+            # linkacq.lim_sampling: per Lorentzian part a chain over the 2n window edges
+            # (~40 element operations each); the band-limited part is the lattice below
+            trial_work += 40.0 * 2.0 * n * len(lim.ou)
+            trial_bytes += 12.0 * _F8 * 2.0 * n
+    sampler = plan.sampler if plan.model != "lim" else _lim_lattice(plan, 2.0 * j * k)
     if sampler is not None and sampler.step is not None:
-        axes = 2.0 if plan.dof == 2 else 1.0
+        axes = 2.0 if plan.dof == 2 and plan.model != "lim" else 1.0  # LIM: radial only
         lat_mean = ((k - 1.0) * t_rev_mean + passage) / sampler.step
         lat_max = ((k - 1.0) * t_rev_max + passage) / sampler.step
         # circulant embedding (non-BLWGN): a complex FFT of up to 8 lattice spans per row
@@ -288,6 +296,23 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
     mem = _BYTES_BASE + b * trial_bytes + chunk_bytes
     return head + Estimate(f"Monte Carlo (blocks of {int(b)} trials, {plan.model})", mem,
                            trial_work, sizes)
+
+
+def _lim_sampler(plan):
+    """The LIM window-mean sampler of a plan (:mod:`linkacq.lim_sampling`), or None."""
+    from .. import lim_sampling
+
+    return lim_sampling.lim_sampler(plan.spectrum, float(plan.thresholds.integration_time))
+
+
+def _lim_lattice(plan, n: float):
+    """The lattice sampler of the LIM's window-filtered band-limited jitter where the LIM
+    uses it (its lattice is costed like the other models' jitter lattice), else None."""
+    path = plan.options.lim_path
+    if plan.spectrum is None or path == "cholesky":
+        return None
+    lim = _lim_sampler(plan)
+    return None if lim.cholesky(n, path) else lim.band
 
 
 def _rare_estimate(sc: Scenario, b: float, j: float) -> Estimate:

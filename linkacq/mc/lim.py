@@ -2,8 +2,11 @@
 
 For every track of a trial, the 2J windows of the passage are aligned on the nominal closest
 approach (`linkacq.mc.passages.closest_approach`); their jitter means come jointly for all
-windows of all tracks from :func:`linkacq.noise.sample_window_means`, and a window detects when
-the offset minus its mean lies within its R_d(n) (:func:`linkacq.detection.lim_detects`).
+windows of all tracks from :func:`linkacq.lim_sampling.window_means` (samples of the
+window-filtered process at the window starts; an exact (x, ∫x) chain for Lorentzian parts; no
+per-trial Cholesky except for BLWGN with few windows), and a window detects when the offset
+minus its mean lies within its R_d(n) (:func:`linkacq.detection.lim_detects`).  Engine option
+``lim_path="cholesky"``: the per-trial Cholesky of :func:`linkacq.noise.sample_window_means`.
 """
 
 from __future__ import annotations
@@ -39,6 +42,10 @@ def simulate(plan: Plan, p0, vel, theta, rng):
     flat = np.maximum(starts.reshape(b, -1), 0.0)
     if plan.spectrum is None:
         means = np.zeros_like(flat)
+    elif plan.options.lim_path != "cholesky":
+        from .. import lim_sampling
+
+        means = lim_sampling.window_means(plan.spectrum, t_int, flat, rng, plan.options.lim_path)
     else:
         from .. import noise
 

@@ -61,6 +61,8 @@ HSM_BRIDGE_Z = 4.5
 #: Memory for the per-trial window-mean covariances of one LIM chunk [bytes]: the default of
 #: ``EngineOptions.lim_cov_bytes``.
 LIM_COV_BYTES = 96 * 2**20
+#: Values of ``EngineOptions.lim_path`` (``linkacq.lim_sampling.PATHS``).
+LIM_PATHS = ("auto", "sampler", "cholesky")
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,12 @@ class EngineOptions:
     lim_cov_bytes : int
         Memory for the window-mean covariances of one LIM chunk [bytes] (>= 1; default
         :data:`LIM_COV_BYTES`); never changes a count (normals are drawn in row order).
+    lim_path : str
+        How LIM window means are drawn (:data:`linkacq.lim_sampling.PATHS`): ``"auto"``
+        (default: the window-filtered process / OU chain of :mod:`linkacq.lim_sampling`, BLWGN
+        of few windows by its exact Cholesky), ``"sampler"`` (the lattice sampler for BLWGN
+        too) or ``"cholesky"`` (the per-trial Cholesky of all window means,
+        :func:`linkacq.noise.sample_window_means`: the brute-force check).
     """
 
     nlpm_lattice: bool = True
@@ -112,6 +120,7 @@ class EngineOptions:
     hsm_aligned: bool = False
     hsm_bridge_z: float = HSM_BRIDGE_Z
     lim_cov_bytes: int = LIM_COV_BYTES
+    lim_path: str = "auto"
 
     def __post_init__(self):
         for f in fields(self):
@@ -122,6 +131,9 @@ class EngineOptions:
         if isinstance(z, bool) or not isinstance(z, (int, float)) or not 0.0 < z < math.inf:
             raise ValueError(f"engine option hsm_bridge_z = {z!r} is out of range: must be a "
                              "finite number > 0 (standard deviations)")
+        if self.lim_path not in LIM_PATHS:
+            raise ValueError(f"engine option lim_path = {self.lim_path!r} is not allowed: must "
+                             f"be one of {', '.join(LIM_PATHS)}")
         b = self.lim_cov_bytes
         if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < 1:
             raise ValueError(f"engine option lim_cov_bytes = {b!r} is out of range: must be an "

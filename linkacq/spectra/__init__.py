@@ -31,6 +31,7 @@ from __future__ import annotations
 from .base import LINEAR_RTOL, SIDED_CHOICES, Spectrum, TABLE_F_MAX, TABLE_F_MIN, _FILON_BLOCK, _LSD_UNIT, _PSD_UNIT, _check_freq_array, _check_scalar, _check_sided, _check_tau, _filon_cosine, _fmt, _geometric_pieces, _out, _side_factor  # noqa: F401,E501
 from .shapes import BLWGN, Lorentzian, PowerLaw, SumSpectrum  # noqa: F401,E501
 from .table import TabulatedSpectrum, _NUMBER, load_psd_csv, parse_psd_csv  # noqa: F401,E501
+from .window import WindowMeanSpectrum, window_mean_spectrum  # noqa: F401,E501
 
 __all__ = [
     "BLWGN",
@@ -40,6 +41,8 @@ __all__ = [
     "Spectrum",
     "SumSpectrum",
     "TabulatedSpectrum",
+    "WindowMeanSpectrum",
     "load_psd_csv",
     "parse_psd_csv",
+    "window_mean_spectrum",
 ]
