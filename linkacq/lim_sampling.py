@@ -240,7 +240,9 @@ class LimSampler:
         js = self.band
         if js is None or not self._lattice_used or self.jitter_variance == 0.0:
             return 0.0
-        rel = js.interpolation_error + js.lebesgue_constant ** 2 * js.embedding_error
+        rel = getattr(js, "covariance_error", None)    # the sampler's own bound [its σ²] where
+        if rel is None:                                 # it has one, else the same formula
+            rel = js.interpolation_error + js.lebesgue_constant ** 2 * js.embedding_error
         return float(rel * js.variance / self.jitter_variance)
 
     def sample(self, starts: Any, rng: np.random.Generator, path: str = "auto") -> np.ndarray:

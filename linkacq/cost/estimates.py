@@ -252,9 +252,9 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         sizes["windows per trial"] = n
         trial_bytes += 20.0 * _F8 * n
         trial_work += _WORK_UNIT * n
-        lim = None if plan.spectrum is None else _lim_sampler(plan)
+        lim = plan.lim_sampler
         path = plan.options.lim_path
-        if lim is not None and (path == "cholesky" or lim.cholesky(n, path)):
+        if plan.spectrum is not None and (lim is None or lim.cholesky(n, path)):
             # one n × n covariance and its factor per trial
             rows = max(1.0, math.floor(plan.options.lim_cov_bytes / (3.0 * _F8 * n * n)))
             chunk_bytes = min(b, rows) * _BYTES_COV * n * n
@@ -298,21 +298,11 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
                            trial_work, sizes)
 
 
-def _lim_sampler(plan):
-    """The LIM window-mean sampler of a plan (:mod:`linkacq.lim_sampling`), or None."""
-    from .. import lim_sampling
-
-    return lim_sampling.lim_sampler(plan.spectrum, float(plan.thresholds.integration_time))
-
-
 def _lim_lattice(plan, n: float):
     """The lattice sampler of the LIM's window-filtered band-limited jitter where the LIM
     uses it (its lattice is costed like the other models' jitter lattice), else None."""
-    path = plan.options.lim_path
-    if plan.spectrum is None or path == "cholesky":
-        return None
-    lim = _lim_sampler(plan)
-    return None if lim.cholesky(n, path) else lim.band
+    lim = plan.lim_sampler
+    return None if lim is None or lim.cholesky(n, plan.options.lim_path) else lim.band
 
 
 def _rare_estimate(sc: Scenario, b: float, j: float) -> Estimate:

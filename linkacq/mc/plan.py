@@ -358,12 +358,6 @@ class Plan:
         return self.velocity != (0.0, 0.0) or self.radial_velocity != 0.0
 
     @property
-    def covariance_error(self) -> float:
-        """Bound [σ²] on the covariance error of the sampled jitter at any two sample times of
-        a trial (issue 14): 0.0 while every path samples exactly."""
-        return 0.0
-
-    @property
     def tail_bound(self) -> float:
         from scipy.special import ndtr
 
@@ -421,6 +415,27 @@ class Plan:
         hint = self.dt if self.model == "hsm" else (
             self.thresholds.integration_time / self.steps_per_window)
         return noise.JitterSampler(self.spectrum, dt_hint=hint, oversampling=self.oversampling)
+
+    @property
+    def lim_sampler(self):
+        """The LIM's window-mean sampler (:class:`linkacq.lim_sampling.LimSampler`, cached per
+        spectrum and T_int), or None (no jitter, another model, or ``lim_path="cholesky"``)."""
+        if self.spectrum is None or self.model != "lim" or self.options.lim_path == "cholesky":
+            return None
+        from .. import lim_sampling
+
+        return lim_sampling.lim_sampler(self.spectrum, float(self.thresholds.integration_time))
+
+    @property
+    def covariance_error(self) -> float:
+        """Bound [σ²] on the covariance error of the sampled jitter at any two sample times of
+        a trial (issue 14), as met so far in this process: 0.0 while every path samples
+        exactly.  LIM: its window-mean sampler's bound (:class:`linkacq.lim_sampling.LimSampler`;
+        0 for the OU chain and the Cholesky paths); other models: 0.0 (exact paths)."""
+        if self.spectrum is None or self.model != "lim":
+            return 0.0
+        lim = self.lim_sampler
+        return 0.0 if lim is None else float(lim.covariance_error)
 
 
 def scenario_of(scenario):
