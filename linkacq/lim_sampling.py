@@ -104,6 +104,21 @@ def ou_step_moments(sigma: float, rate: float, h: Any) -> Tuple[np.ndarray, ...]
             var / (rate * rate) * _f3(y))
 
 
+def _chain_coefficients(sigma: float, rate: float, h: Any, window: float):
+    """``(ρ, g, l11, l21, l22)`` of the chain steps ``h``: ``x' = ρ x + l11 z₁``,
+    ``ΔI = g x + l21 z₁ + l22 z₂`` (Cholesky factor of the conditional covariance).  A step
+    longer than 1.5 T lies inside no window: only x crosses it (its ΔI is never read, so it is
+    left out of the running integral, which then stays small): g = l21 = l22 = 0 there."""
+    rho, g, vxx, cxi, vii = (np.asarray(m, dtype=float) for m in ou_step_moments(sigma, rate, h))
+    l11 = np.sqrt(vxx)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        l21 = np.where(l11 > 0.0, cxi / np.where(l11 > 0.0, l11, 1.0), 0.0)
+    l22 = np.sqrt(np.maximum(vii - l21 * l21, 0.0))
+    inside = np.asarray(h) <= 1.5 * window
+    return (rho, np.where(inside, g, 0.0), l11, np.where(inside, l21, 0.0),
+            np.where(inside, l22, 0.0))
+
+
 def ou_window_means(sigma: float, rate: float, window: float, starts: Any,
                     rng: np.random.Generator) -> np.ndarray:
     """Exact joint means over ``[s, s + T]`` of an OU process ``C(τ) = σ² e^{−a|τ|}``.
@@ -148,24 +163,11 @@ def ou_window_means(sigma: float, rate: float, window: float, starts: Any,
     edge = np.empty_like(order)                          # point index of each original edge
     np.put_along_axis(edge, order, group, axis=1)
     h = np.diff(t, axis=1)                               # (b, n_pts − 1), >= 0
-    regular = np.abs(h - window) <= tol
-    other = ~regular
-    moments = []
-    for reg, irr in zip(ou_step_moments(sigma, rate, window), ou_step_moments(sigma, rate, h[other])):
-        m = np.full(h.shape, float(reg))
-        m[other] = irr
-        moments.append(m)
-    rho, g, vxx, cxi, vii = moments
-    l11 = np.sqrt(vxx)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        l21 = np.where(l11 > 0.0, cxi / np.where(l11 > 0.0, l11, 1.0), 0.0)
-    l22 = np.sqrt(np.maximum(vii - l21 * l21, 0.0))
-    # a step longer than T lies inside no window: only x crosses it (its ΔI is never read,
-    # so it is left out of the running integral, which then stays small)
-    inside = h <= 1.5 * window
-    g = np.where(inside, g, 0.0)
-    l21 = np.where(inside, l21, 0.0)
-    l22 = np.where(inside, l22, 0.0)
+    other = np.abs(h - window) > tol                     # not a step of T
+    coef = [np.full(h.shape, c) for c in _chain_coefficients(sigma, rate, window, window)]
+    for full, irr in zip(coef, _chain_coefficients(sigma, rate, h[other], window)):
+        full[other] = irr
+    rho, g, l11, l21, l22 = coef
     z = rng.standard_normal((2, n_pts, b))               # (z₀ | ε₁ per step), (·, ε₂ per step)
     x = np.empty((n_pts, b))
     x[0] = sigma * z[0, 0]
