@@ -41,10 +41,12 @@ from .spectra import BLWGN, Lorentzian, Spectrum, SumSpectrum, window_mean_spect
 __all__ = ["PATHS", "LimSampler", "lim_sampler", "ou_step_moments", "ou_window_means", "window_means"]
 
 #: Most windows per trial for which band-limited parts with a closed-form window covariance
-#: (BLWGN) keep the exact per-trial Cholesky (``noise.sample_window_means``): up to here its
-#: n³/3 flops and n² closed-form lags cost about what the lattice sampler costs (measured at
-#: M1 geometry, 1,000 rows: 20–28 windows 0.8–1.5× its time, 36–60 windows 1.5–4×), and it is exact.
-CHOLESKY_MAX_WINDOWS = 32
+#: (BLWGN) keep the exact per-trial Cholesky (``noise.sample_window_means``).  Its cost, n³/3
+#: flops and n² closed-form lags, does not grow with the trial's time span, the lattice
+#: sampler's does (σ_uc × 4: M1 BLWGN at 60 windows 0.9× by Cholesky, 3.9× by the lattice);
+#: up to 28 windows the Cholesky is also as fast, at 36–60 windows 1.5–4× slower (1,000 rows,
+#: M1 geometry, loaded machine) but still > 2,500 trials/s.
+CHOLESKY_MAX_WINDOWS = 64
 #: Ways the engine draws LIM window means (``EngineOptions.lim_path``): "auto" (default) and
 #: "sampler" (the lattice for BLWGN too) here; "cholesky" the per-trial Cholesky of all window
 #: means of :func:`linkacq.noise.sample_window_means` (the brute-force check).
