@@ -907,7 +907,9 @@ def _wmc_lorentzian(sp: Lorentzian, w: float, lag: np.ndarray) -> np.ndarray:
     a = 2.0 * math.pi * sp.f_rolloff
     aw = a * w
     near = var / aw**2 * (_e2(a * (lag + w)) - 2.0 * _e2(a * lag) + _e2(a * np.abs(lag - w)))
-    far = var * np.exp(-a * lag) * (2.0 * np.sinh(0.5 * aw) / aw) ** 2
+    # lag >= W: σ² e^{−a lag} (2 sinh(aW/2)/(aW))² = σ² e^{−a(lag − W)} ((1 − e^{−aW})/(aW))²
+    # (no overflow of sinh for aW > 1420, e.g. f_r = 1e5 Hz with W = 1 s)
+    far = var * np.exp(-a * np.maximum(lag - w, 0.0)) * (-math.expm1(-aw) / aw) ** 2
     return np.where(lag >= w, far, near)
 
 

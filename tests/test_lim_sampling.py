@@ -247,3 +247,14 @@ def test_lim_path_option_is_validated():
     with pytest.raises(ValueError, match="path"):
         ls.LimSampler(SPECTRA["blwgn"], 1.0).sample(STARTS[None, :], np.random.default_rng(0),
                                                    "cholesky")
+
+
+@pytest.mark.parametrize("f_r", [1e-9, 1e-3, 1e5])
+def test_ou_window_means_extreme_corner_frequencies(f_r):
+    """Corners far below and far above 1/T (series and asymptotic branches of the moments)."""
+    sp = Lorentzian(1.0, f_r, sided="one").scaled_to_rms(3.0)
+    starts = np.array([10.0, 11.0, 12.0, 50.0, 51.0])
+    x = ls.LimSampler(sp, 1.0).sample(np.tile(starts, (20000, 1)), np.random.default_rng(8))
+    cov = noise.window_mean_covariance(sp, 1.0, starts[:, None] - starts[None, :])
+    # (at 1 nHz the means differ by ~1e-3 σ over 40 s: the test then resolves the increments)
+    assert _lrt(x, cov)[1] > 1e-4
