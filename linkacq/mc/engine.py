@@ -36,7 +36,10 @@ __all__ = ["STREAM_VERSION", "run", "simulate_block", "simulate_inside"]
 #: 3: NLPM Simpson intervals per window rounded up to the BLWGN lattice (screening applies).
 #: 4: NLPM with BLWGN on a Nyquist lattice refined p >= 2 times (T_int a multiple of its step);
 #:    HSM with BLWGN sampled on that exact lattice (step Δ_N/p <= dt).
-STREAM_VERSION = 4
+#: 5: LIM window means from linkacq.lim_sampling: Lorentzian parts by the (x, ∫x) chain,
+#:    other band-limited parts by the window-filtered lattice sampler (BLWGN with <= 64
+#:    windows per trial keeps the Cholesky and its stream).
+STREAM_VERSION = 5
 
 
 def simulate_inside(plan: Plan, p0, u, rng):
