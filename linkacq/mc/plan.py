@@ -61,6 +61,8 @@ HSM_BRIDGE_Z = 4.5
 #: Memory for the per-trial window-mean covariances of one LIM chunk [bytes]: the default of
 #: ``EngineOptions.lim_cov_bytes``.
 LIM_COV_BYTES = 96 * 2**20
+#: Values of ``EngineOptions.lim_path`` (``linkacq.lim_sampling.PATHS``).
+LIM_PATHS = ("auto", "sampler", "cholesky")
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,12 @@ class EngineOptions:
     lim_cov_bytes : int
         Memory for the window-mean covariances of one LIM chunk [bytes] (>= 1; default
         :data:`LIM_COV_BYTES`); never changes a count (normals are drawn in row order).
+    lim_path : str
+        How LIM window means are drawn (:data:`linkacq.lim_sampling.PATHS`): ``"auto"``
+        (default: the window-filtered process / OU chain of :mod:`linkacq.lim_sampling`, BLWGN
+        of few windows by its exact Cholesky), ``"sampler"`` (the lattice sampler for BLWGN
+        too) or ``"cholesky"`` (the per-trial Cholesky of all window means,
+        :func:`linkacq.noise.sample_window_means`: the brute-force check).
     """
 
     nlpm_lattice: bool = True
@@ -112,6 +120,7 @@ class EngineOptions:
     hsm_aligned: bool = False
     hsm_bridge_z: float = HSM_BRIDGE_Z
     lim_cov_bytes: int = LIM_COV_BYTES
+    lim_path: str = "auto"
 
     def __post_init__(self):
         for f in fields(self):
@@ -122,6 +131,9 @@ class EngineOptions:
         if isinstance(z, bool) or not isinstance(z, (int, float)) or not 0.0 < z < math.inf:
             raise ValueError(f"engine option hsm_bridge_z = {z!r} is out of range: must be a "
                              "finite number > 0 (standard deviations)")
+        if self.lim_path not in LIM_PATHS:
+            raise ValueError(f"engine option lim_path = {self.lim_path!r} is not allowed: must "
+                             f"be one of {', '.join(LIM_PATHS)}")
         b = self.lim_cov_bytes
         if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < 1:
             raise ValueError(f"engine option lim_cov_bytes = {b!r} is out of range: must be an "
@@ -346,12 +358,6 @@ class Plan:
         return self.velocity != (0.0, 0.0) or self.radial_velocity != 0.0
 
     @property
-    def covariance_error(self) -> float:
-        """Bound [σ²] on the covariance error of the sampled jitter at any two sample times of
-        a trial (issue 14): 0.0 while every path samples exactly."""
-        return 0.0
-
-    @property
     def tail_bound(self) -> float:
         from scipy.special import ndtr
 
@@ -409,6 +415,27 @@ class Plan:
         hint = self.dt if self.model == "hsm" else (
             self.thresholds.integration_time / self.steps_per_window)
         return noise.JitterSampler(self.spectrum, dt_hint=hint, oversampling=self.oversampling)
+
+    @property
+    def lim_sampler(self):
+        """The LIM's window-mean sampler (:class:`linkacq.lim_sampling.LimSampler`, cached per
+        spectrum and T_int), or None (no jitter, another model, or ``lim_path="cholesky"``)."""
+        if self.spectrum is None or self.model != "lim" or self.options.lim_path == "cholesky":
+            return None
+        from .. import lim_sampling
+
+        return lim_sampling.lim_sampler(self.spectrum, float(self.thresholds.integration_time))
+
+    @property
+    def covariance_error(self) -> float:
+        """Bound [σ²] on the covariance error of the sampled jitter at any two sample times of
+        a trial (issue 14), as met so far in this process: 0.0 while every path samples
+        exactly.  LIM: its window-mean sampler's bound (:class:`linkacq.lim_sampling.LimSampler`;
+        0 for the OU chain and the Cholesky paths); other models: 0.0 (exact paths)."""
+        if self.spectrum is None or self.model != "lim":
+            return 0.0
+        lim = self.lim_sampler
+        return 0.0 if lim is None else float(lim.covariance_error)
 
 
 def scenario_of(scenario):
