@@ -244,9 +244,18 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         trial_work += _WORK_UNIT * n
     elif plan.model == "nlpm":
         n = k * (passage / t_int + 3.0) * (plan.steps_per_window + 1)
+        work = n
+        from ..mc import nlpm_lattice, nlpm_tree  # hook (issue 14): the NLPM screening paths
+
+        if nlpm_tree.tree_bridge(plan) is not None:  # coarse nodes; windows in chunks
+            n, work, tree_chunk = nlpm_tree.tree_cost(plan, k * (passage / t_int + 3.0), b)
+            chunk_bytes = max(chunk_bytes, tree_chunk)
+        elif nlpm_lattice.short_screen(plan) is not None:
+            n, work, short_chunk = nlpm_lattice.short_cost(plan, k * (passage / t_int + 3.0), b)
+            chunk_bytes = max(chunk_bytes, short_chunk)
         sizes["Simpson nodes per trial"] = n
         trial_bytes += (_BYTES_NODE_SCREENED if plan.screen is not None else _BYTES_NODE) * n
-        trial_work += _WORK_UNIT * n
+        trial_work += _WORK_UNIT * work
     else:
         n = 2.0 * j * k
         sizes["windows per trial"] = n

@@ -9,6 +9,11 @@ E_crit (:mod:`linkacq.detection`).  Only the windows of the tracks' arcs are sim
   window is screened by a rigorous distance bound; only windows that can detect get Simpson
   nodes, interpolated exactly from the same lattice (bound on the change of P_fail:
   ``Plan.screen_bound``).
+* BLWGN with T_int shorter than the lattice step (:mod:`linkacq.mc.nlpm_lattice`): lattice
+  intervals, then windows, bracketed by rigorous distance bounds; exact Simpson energies of
+  the undecided windows only.
+* One OU (Lorentzian) component (:mod:`linkacq.mc.nlpm_tree`): the jitter at coarse nodes,
+  window energies bracketed, undecided windows refined from the exact OU bridge.
 * Other jitter (`nlpm_bucket`): the jitter drawn at every Simpson node of every window of a
   trial in one call of :meth:`linkacq.noise.JitterSampler.sample`, trials in buckets.
 """
@@ -39,8 +44,17 @@ def simulate(plan: Plan, p0, vel, u, t_lo, t_hi, valid, rng):
     valid &= i_hi >= i_lo
     if plan.screen is not None:        # BLWGN: one pass over all trials (no buckets)
         return nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng)
+    from . import nlpm_lattice, nlpm_tree
+
+    if nlpm_lattice.short_screen(plan) is not None:   # BLWGN, T_int < lattice step
+        return nlpm_lattice.screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng)
+    br = nlpm_tree.tree_bridge(plan)                  # one OU component: bridge refinement
     valid, i_lo, i_hi = valid_first(valid, i_lo, i_hi)
     need = np.where(valid, i_hi - i_lo + 1, 0).max(axis=1)
+    if br is not None:
+        return by_buckets(ladder(need), valid, lambda rows, sl, s: nlpm_tree.tree_bucket(
+            plan, br, p0[rows], vel[rows], t0[rows], i_lo[sl], valid[sl], i_min[rows],
+            i_max[rows], s, rng))
     return by_buckets(ladder(need), valid, lambda rows, sl, s: nlpm_bucket(
         plan, p0[rows], vel[rows], t0[rows], i_lo[sl], valid[sl], i_min[rows], i_max[rows], s,
         rng))

@@ -108,6 +108,14 @@ class EngineOptions:
         of few windows by its exact Cholesky), ``"sampler"`` (the lattice sampler for BLWGN
         too) or ``"cholesky"`` (the per-trial Cholesky of all window means,
         :func:`linkacq.noise.sample_window_means`: the brute-force check).
+    nlpm_tree : bool
+        NLPM with one OU (Lorentzian) component: window energies bracketed on coarse nodes,
+        undecided windows refined from the exact bridge (:mod:`linkacq.mc.nlpm_tree`).
+        False: every Simpson node (`nlpm_bucket`).
+    nlpm_short : bool
+        NLPM with BLWGN and T_int shorter than the lattice step: lattice intervals and windows
+        screened, exact energies of the undecided windows only (:mod:`linkacq.mc.nlpm_lattice`).
+        False: every Simpson node.
     """
 
     nlpm_lattice: bool = True
@@ -121,6 +129,8 @@ class EngineOptions:
     hsm_bridge_z: float = HSM_BRIDGE_Z
     lim_cov_bytes: int = LIM_COV_BYTES
     lim_path: str = "auto"
+    nlpm_tree: bool = True
+    nlpm_short: bool = True
 
     def __post_init__(self):
         for f in fields(self):
@@ -399,9 +409,11 @@ class Plan:
 
     @property
     def screen_bound(self) -> float:
-        """Bound on the change of P_fail per trial by the NLPM window screening."""
+        """Bound on the change of P_fail per trial by the NLPM window screening (all paths)."""
         if self.screen is None or not self.options.nlpm_screen:
-            return 0.0
+            from . import nlpm_lattice, nlpm_tree
+
+            return nlpm_tree.tree_bound(self) + nlpm_lattice.short_bound(self)
         t_int = self.thresholds.integration_time
         windows = 2.0 * self.disk / (self.spiral.speed * t_int) + 2.0
         return float(self.n_tracks * windows * (self.steps_per_window + 1) * SCREEN_NODE_PROB)
