@@ -71,11 +71,12 @@ def tree_bridge(plan):
 def tree_bound(plan) -> float:
     """Bound on the change of P_fail per trial by the tree path (0 where it does not apply):
     2 dof exp(−2 z²) per interval, at most two intervals per Simpson node of the windows of
-    all tracks (2 disk/(γ T_int) + 2 windows per track, as ``Plan.screen_bound``)."""
+    all tracks (2 disk/(γ T_int) + 2 windows per track as ``Plan.screen_bound``, doubled for
+    the blocks' rounding up to the bucket sizes and the arcs' half pitch)."""
     if tree_bridge(plan) is None:
         return 0.0
     t_int = plan.thresholds.integration_time
-    windows = 2.0 * plan.disk / (plan.spiral.speed * t_int) + 2.0
+    windows = 2.0 * (2.0 * plan.disk / (plan.spiral.speed * t_int) + 2.0)
     nodes = plan.n_tracks * windows * (plan.steps_per_window + 1)
     return float(2.0 * nodes * 2.0 * plan.dof * math.exp(-2.0 * NLPM_TREE_Z ** 2))
 
@@ -220,7 +221,10 @@ def _tree_chunk(plan, br, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
         """Intensity bounds (I(d_min), I(d_max)) of intervals (columns of f)."""
         dmin, dmax = interval_bounds(plan, br, lvl, f[1], f[2], f[3], f[4], f[5], f[6], f[7],
                                      f[8], f[9])
-        return np.exp(-inv_w2 * dmin * dmin), np.exp(-inv_w2 * dmax * dmax)
+        # past the scan end the engine clamps θ (the path is not C² there): no bound
+        past = f[0] + br.steps[lvl] > plan.t_end
+        return (np.where(past, 1.0, np.exp(-inv_w2 * dmin * dmin)),
+                np.where(past, 0.0, np.exp(-inv_w2 * dmax * dmax)))
 
     i_up, i_dn = bounds(fa, lvl)
     ow = np.flatnonzero(w_ok.ravel())                 # open (undecided) windows, sorted
