@@ -47,6 +47,31 @@ TABLE_MAX = 8192
 _MARGINS: dict = {}
 
 
+#: Refinements p of the Nyquist lattice tried for short windows, in order of preference
+#: (measured on M2, f_cut 100 Hz, T_int 40 µs, 2 dof at RMS 0.3 / 1 R_d, trials/s at
+#: p = 2 / 4 / 5 / 10: 2.2k / 4.3k / 4.7k / 3.5k and 0.75k / 2.3k / 2.3k / 1.6k: a finer
+#: lattice shrinks the margin ρ ~ p⁻², but costs lattice points over the whole trial span).
+SHORT_P = (5, 4, 6, 8, 3, 10, 2)
+
+
+def short_oversampling(spectrum, t_int: float, m: int, q: float) -> float:
+    """The sampler's oversampling q = 2p for NLPM windows shorter than the BLWGN lattice step:
+    the first p of ``SHORT_P`` whose step Δ_N/p exceeds T_int and is a whole number (>= 2) of
+    Simpson node steps T_int/m (the node phases' weight table, the sampler's dt_hint);
+    otherwise ``q`` unchanged (also for other jitter, or T_int >= Δ_N/2)."""
+    from .plan import nyquist_step
+
+    step_n = nyquist_step(spectrum)
+    if step_n is None or q != 4.0 or t_int >= step_n / 2.0:
+        return q
+    node = t_int / m
+    for p in SHORT_P:
+        n = step_n / p / node
+        if round(n) >= 2 and abs(n - round(n)) <= 1e-9 * n and step_n / p > t_int:
+            return 2.0 * p
+    return q
+
+
 def short_screen(plan):
     """``{"margin": ρ}`` where this path applies (NLPM, BLWGN on the exact Nyquist lattice,
     T_int shorter than its step and not screened by ``linkacq.mc.nlpm.nlpm_screened``), else None."""

@@ -518,6 +518,10 @@ def build_plan(sc, options: EngineOptions = EngineOptions()) -> Plan:
     q = 4.0
     if model == "nlpm":
         m, q = lattice_commensurate(spectrum, t_int, m)
+        if options.nlpm_short:  # T_int shorter than the lattice step: a finer lattice
+            from .nlpm_lattice import short_oversampling
+
+            q = short_oversampling(spectrum, t_int, m, q)
     elif model == "hsm":
         dt, q = hsm_lattice_step(spectrum, dt)
     return Plan(scenario=sc, spiral=spiral, thresholds=thr, spectrum=spectrum, sigma=sigma,
