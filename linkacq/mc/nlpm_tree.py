@@ -124,8 +124,12 @@ def interval_bounds(plan, br, level, th_a, ax, ay, bx, by, yra, yta, yrb, ytb):
 
 #: Tests only: a list to which each chunk appends its inputs, drawn nodes and result (None: off).
 _RECORD = None
-#: Windows per chunk of trials (the window arrays, ~60 bytes each, bound the working set).
+#: Windows per chunk of trials (the window arrays, ~60 bytes each, bound the working set) …
 CHUNK_WINDOWS = 1 << 19
+#: … and about this many Simpson nodes (the refined intervals grow with the nodes near the
+#: target: the issue's scenario, m = 542, kept ~0.9 MB per trial at peak; 2^23 nodes: ~50
+#: trials, ~50 MB).
+CHUNK_NODES = 1 << 23
 
 
 def tree_cost(plan, windows: float, trials: float):
@@ -134,15 +138,20 @@ def tree_cost(plan, windows: float, trials: float):
     (window bookkeeping included) and the bytes of one chunk's window arrays."""
     br = tree_bridge(plan)
     nodes = windows * plan.steps_per_window / 2.0 ** br.levels + 2.0 * plan.n_tracks
-    return nodes, nodes + 2.0 * windows, 60.0 * min(trials * windows, CHUNK_WINDOWS + windows)
+    rows = max(1.0, min(trials, CHUNK_WINDOWS / windows,
+                        CHUNK_NODES / (windows * plan.steps_per_window)))
+    # per chunk: ~60 bytes per window, and ~6 bytes per node (measured: 0.9 MB per trial of
+    # 160k nodes at m = 542)
+    return nodes, nodes + 2.0 * windows, rows * windows * (60.0 + 6.0 * plan.steps_per_window)
 
 
 def tree_bucket(plan, br, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
     """NLPM on one bucket (B trials × K tracks, blocks of ``n_win`` windows) with OU jitter:
     ``(hit, first detection time)`` as ``linkacq.mc.nlpm.nlpm_bucket``, see the module docstring.
-    Trials are taken in chunks of about ``CHUNK_WINDOWS`` windows."""
+    Trials are taken in chunks of about ``CHUNK_WINDOWS`` windows or ``CHUNK_NODES`` nodes."""
     b, k = valid.shape
-    rows = max(1, CHUNK_WINDOWS // (k * n_win))
+    per = k * n_win
+    rows = max(1, min(CHUNK_WINDOWS // per, CHUNK_NODES // (per * plan.steps_per_window)))
     if b <= rows:
         return _tree_chunk(plan, br, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng)
     hit = np.zeros(b, bool)
