@@ -21,7 +21,8 @@ Here the same nodes are sampled only where they can change a decision:
    of one node step have no interior: a window made of them has its exact Simpson energy.
 4. Only the first detection of a trial matters (hit flag and detection time = end of the first
    detecting window): undecided windows ending at or after a trial's earliest sure detection
-   are dropped.
+   are dropped, and each round refines only a trial's earliest undecided windows
+   (``FRONT_NODES``).
 
 Every node drawn has the law it has on the dense path, and each decision equals the dense
 path's except where a bound of step 2 fails: the change of P_fail per trial is at most
@@ -46,6 +47,12 @@ NLPM_TREE_LEVELS_MAX = 10
 #: An interval of an undecided window is bisected when it carries at least this share of the
 #: window's mean gap per interval (the largest always qualifies: every round makes progress).
 REFINE_SHARE = 0.25
+#: Open windows refined per trial and round, earliest first: those holding the first
+#: FRONT_NODES Simpson nodes (at least 2; a detection there makes the later ones irrelevant).
+#: Measured, trials/s of the issue's scenario (m = 542) with 1 / 2 / 4 / 8 / 16 / 32 / all
+#: windows: 151 / 276 / 424 / 568 / 636 / 487 / 318; M1 RMS 1 R_d (m = 176) 16 / 32 / all:
+#: 799 / 830 / 570; M2 (m = 4): all windows as good as 16.
+FRONT_NODES = 8192
 
 
 def tree_levels(plan) -> int:
@@ -238,6 +245,7 @@ def _tree_chunk(plan, br, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
     i_up, i_dn = bounds(fa, lvl)
     ow = np.flatnonzero(w_ok.ravel())                 # open (undecided) windows, sorted
     t_best = np.full(b, np.inf)
+    n_front = max(2, FRONT_NODES // (m + 1))
     while ow.size:
         # (interval, window) pairs over the interior nodes a + 1 … a + 2^ℓ − 1
         h_n = np.left_shift(1, lvl)
@@ -253,6 +261,7 @@ def _tree_chunk(plan, br, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
         pos = np.minimum(np.searchsorted(ow, fw), ow.size - 1)
         use = (ow[pos] == fw) & (pw < n_win) & (mass > 0)
         pi, pos, mass = pi[use], pos[use], mass[use]
+        pi_all, pos_all = pi, pos
         up = mass * i_up[pi]
         dn = mass * i_dn[pi]
         e_ow = energy[ow]
@@ -265,7 +274,14 @@ def _tree_chunk(plan, br, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
             np.minimum.at(t_best, rows_w[det], ends[det])
         # open windows ending at or after the trial's first sure detection no longer matter
         stay_w = ~det & (upper >= e_crit) & (ends < t_best[rows_w])
-        keep = stay_w[pos]
+        # refine the earliest n_front open windows of each trial only (ow: trial, time order):
+        # a detection there makes the later ones irrelevant
+        front = stay_w.copy()
+        idx_s = np.flatnonzero(stay_w)
+        r_s = rows_w[idx_s]
+        first = np.searchsorted(r_s, r_s)            # first open window of the same trial
+        front[idx_s[np.arange(idx_s.size) - first >= n_front]] = False
+        keep = front[pos]
         pi, pos, gap = pi[keep], pos[keep], (up - dn)[keep]
         if pi.size == 0:
             break
@@ -277,6 +293,7 @@ def _tree_chunk(plan, br, p0, vel, t0, i_lo, valid, i_min, i_max, n_win, rng):
             sel[pi] = True
         live = np.zeros(a.size, bool)
         live[pi] = True
+        live[pi_all[stay_w[pos_all] & ~front[pos_all]]] = True   # the later open windows'
         ow = ow[stay_w]
         # bisect the selected intervals: midpoint from the exact OU bridge of its ends
         s_idx = np.flatnonzero(sel)
