@@ -39,7 +39,9 @@ __all__ = ["STREAM_VERSION", "run", "simulate_block", "simulate_inside"]
 #: 5: LIM window means from linkacq.lim_sampling: Lorentzian parts by the (x, ∫x) chain,
 #:    other band-limited parts by the window-filtered lattice sampler (BLWGN with <= 64
 #:    windows per trial keeps the Cholesky and its stream).
-STREAM_VERSION = 5
+#: 6: NLPM with one OU (Lorentzian) component by bridge refinement (mc.nlpm_tree); NLPM with
+#:    BLWGN and T_int shorter than the lattice step on a finer lattice, screened (mc.nlpm_lattice).
+STREAM_VERSION = 6
 
 
 def simulate_inside(plan: Plan, p0, u, rng):
