@@ -26,7 +26,11 @@ __all__ = ["BLOCKS", "DOC_FILES", "RUN_DIR", "render_blocks", "stale", "update"]
 #: The committed run the docs quote, relative to the repository root.
 RUN_DIR = "docs/full-run"
 #: Files with generated blocks, relative to the repository root.
-DOC_FILES = ("README.md", "docs/reproduction.md", "docs/full-run/README.md", "docs/deploy.md")
+DOC_FILES = ("README.md", "docs/reproduction.md", "docs/full-run/README.md", "docs/deploy.md",
+             "docs/performance.md")
+#: Recorded runs whose output is longer: README shows their last line (the record has them all;
+#: docs/performance.md shows bench_matrix's, docs/deploy.md container-check's table).
+LONG_OUTPUT_LINES = 12
 
 _ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 _BLOCK = re.compile(r"(<!-- generated: ([\w-]+) -->\n)(.*?)(<!-- end generated -->)", re.S)
@@ -140,7 +144,10 @@ def _benchmarks(claims: dict, meta: dict, root: str = "") -> str:
         cmd = " ".join([r["script"], *r["args"]]).replace("|", "/")
         run = (f"{r['commit']}, {r['date']}, {r['cpus']} CPUs, load {r['load_before']} → "
                f"{r['load_after']}, {r['wall_s']} s")
-        out = "<br>".join(line.strip().replace("|", "/") for line in r["output"] if line.strip())
+        printed = [line.strip().replace("|", "/") for line in r["output"] if line.strip()]
+        if len(printed) > LONG_OUTPUT_LINES:
+            printed = [printed[-1], f"(all {len(printed)} lines: {BENCH_DIR}/{f})"]
+        out = "<br>".join(printed)
         lines.append(f"| `{cmd}` | {run} | {out} |")
     if not names:
         lines.append("| (none recorded: `python scripts/bench_record.py NAME -- ARGS`) | | |")
@@ -175,6 +182,17 @@ def _deploy_timings(claims: dict, meta: dict, root: str = "") -> str:
     return "\n".join([head, "", "| step | time |", "|---|---|", *rows, *tail])
 
 
+def _matrix(claims: dict, meta: dict, root: str = "") -> str:
+    """docs/performance.md's matrix: what `benchmarks/bench_matrix.py` printed, as recorded."""
+    r = _record("bench_matrix", root)
+    if r is None:
+        return "(not recorded: `python scripts/bench_record.py bench_matrix -- ARGS`)"
+    head = (f"Recorded run: `{' '.join([r['script'], *r['args']])}` at {r['commit']}, "
+            f"{r['date']}, {r['cpus']} CPUs, load {r['load_before']} → {r['load_after']}, "
+            f"{r['wall_s']} s in all.")
+    return "\n".join([head, "", "```", *r["output"], "```"])
+
+
 #: name → function(claims.json, meta.json) → the block's markdown.
 BLOCKS = {
     "full-run-summary": _summary,
@@ -186,6 +204,7 @@ BLOCKS = {
     "readme-exact-lim": _readme_exact,
     "benchmarks": _benchmarks,
     "deploy-timings": _deploy_timings,
+    "bench-matrix": _matrix,
 }
 
 
