@@ -372,6 +372,7 @@ class JitterSampler:
                 self._grid_phases = max(1, int(round(step / dt_hint))) if dt_hint < step else 1
                 self._grid_unit = step / self._grid_phases
             self._band_cov = _SumCovariance(band)
+            self._band_parts = band
             band_frac = f_max * step                      # passband edge in cycles/step (<1/2)
             self._beta_coef = math.pi * (1.0 - 2.0 * band_frac)
             for k in range(4, 65):
@@ -395,7 +396,7 @@ class JitterSampler:
             k = np.arange(m // 2 + 1)
             lag_c = self._lag_cov
             if lag_c.size < k.size:                       # lags are prefixes: extend only
-                lag_c = np.concatenate([lag_c, self._band_cov(k[lag_c.size:] * self.step)])
+                lag_c = np.concatenate([lag_c, self.lag_autocovariance(k[lag_c.size:])])
                 self._lag_cov = lag_c
             c = lag_c[:k.size]
             x = np.clip((k - (n_c - 1)) / max(m // 2 - (n_c - 1), 1), 0.0, 1.0)
@@ -413,6 +414,42 @@ class JitterSampler:
         out = (np.sqrt(np.maximum(full, 0.0) / m), neg)
         self._embeddings[n_c] = out
         return out
+
+    # -- lattice autocovariance (band "band", issue 14) ----------------------------------------
+    @functools.cached_property
+    def lag_table(self):
+        """:class:`~linkacq.spectra.lattice.SumLatticeAutocovariance` of the band-limited
+        components at the lattice lags ``kΔ``: closed forms where they exist, else one FFT of
+        the piecewise-linear interpolant of the PSD (error bound ``lag_table.error`` [µrad²])."""
+        from .spectra.lattice import SumLatticeAutocovariance
+
+        if self._band_cov is None:
+            return None
+        return SumLatticeAutocovariance(self._band_parts, self.step)
+
+    def lag_autocovariance(self, k: Any) -> np.ndarray:
+        """Autocovariance [µrad²] of the band-limited part at lags ``kΔ`` (integer ``k``)."""
+        return self.lag_table(k)
+
+    @property
+    def autocovariance_error(self) -> float:
+        """Bound on the error of the lattice autocovariance [σ²] (0 for closed forms)."""
+        if self._band_cov is None or not self.variance > 0:
+            return 0.0
+        return self.lag_table.error / self.variance
+
+    @property
+    def covariance_error(self) -> float:
+        """Bound on ``|Cov_sampled(s, t) − C(s − t)|`` at any two sample times [σ², per-axis
+        variance]: ``(interpolation_error + L² embedding_error) σ²_band/σ² + L² autocovariance_error``
+        (``L`` = ``lebesgue_constant``).  0 without band-limited part (OU components are exact).
+        ``embedding_error`` is the largest met so far (it depends on the rows' lattice spans)."""
+        if self._band_cov is None or not self.variance > 0:
+            return 0.0
+        share = float(sum(float(c.variance()) for c in self._band_parts)) / self.variance
+        lam2 = self.lebesgue_constant ** 2
+        return float((self.interpolation_error + lam2 * self.embedding_error) * share
+                     + lam2 * self.autocovariance_error)
 
     # -- BLWGN: i.i.d. Nyquist samples, sinc-interpolated to the lattice ----------------------
     def _nyquist_setup(self, band: List[Spectrum], step: float) -> Dict[str, Any] | None:
@@ -581,11 +618,20 @@ class JitterSampler:
         base = j0 - lo
         # + 1: room for the polyphase path's window of 2K + 1 values (round-off of floor)
         need = base[:, -1] + k_half + 2
+        grid = self._grid_rows(t, s)
+        if grid is not None:
+            # the polyphase path places the last sample by the grid index, not by floor(s):
+            # where round-off puts s just below a lattice point (807.9999999999999) its window
+            # reaches one lattice point further than floor(s) says (an IndexError before)
+            g_on, n_ph = grid
+            i_last = np.rint((t[g_on, -1] - t[g_on, 0]) / self._grid_unit).astype(np.int64)
+            shift = (u[g_on, 0] + (i_last % n_ph) / n_ph >= 1.0).astype(np.int64)
+            need[g_on] = np.maximum(need[g_on], base[g_on, 0] + i_last // n_ph + shift
+                                    + k_half + 2)
         # each row gets a lattice of its own span (bucketed: few distinct cached embeddings);
         # padding every row to the longest span of the call doubled the lattice work of the
         # Monte Carlo, whose spans range from ~10 to ~40 track periods
         sizes = np.array([_bucket(x) for x in need]) if need.size < 64 else _bucket_array(need)
-        grid = self._grid_rows(t, s)
         out = np.empty_like(t)
         fft_s = 0.0
         t_start = _time.perf_counter()

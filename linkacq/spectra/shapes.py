@@ -230,6 +230,11 @@ class PowerLaw(Spectrum):
         return (np.concatenate([[0.0], a]), np.concatenate([[self._f_low], b]),
                 np.concatenate([flat, sa]), np.concatenate([flat, sb]))
 
+    def _smooth_breaks(self) -> np.ndarray:
+        """Support start, corner and end [Hz]: between them S₁ is flat or one power law (convex
+        or concave), as :mod:`linkacq.spectra.lattice` requires for its error bound."""
+        return np.array([0.0, self._f_low, self._f_high])
+
     def _params(self) -> dict[str, Any]:
         return {"lsd": self._lsd, "exponent": self._exp, "f_low": self._f_low,
                 "f_high": self._f_high, "sided": self._sided, "f_ref": self._f_ref}

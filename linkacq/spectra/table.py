@@ -163,6 +163,11 @@ class TabulatedSpectrum(Spectrum):
         self.__dict__["_pieces_cache"] = out
         return out  # type: ignore[return-value]
 
+    def _smooth_breaks(self) -> np.ndarray:
+        """The table's frequencies [Hz]: between them S₁ is one power law or linear (convex or
+        concave), as :mod:`linkacq.spectra.lattice` requires for its error bound."""
+        return self._f
+
     def _params(self) -> dict[str, Any]:
         return {"f": self._f_in.tolist(), "psd": self._p_in.tolist(), "sided": self._sided}
 

@@ -1,0 +1,276 @@
+"""Autocovariance of a band-limited spectrum at the lags ``kΔ`` of a uniform lattice, by one FFT,
+with a computed bound on its error (see :mod:`linkacq.spectra`).
+
+The jitter sampler (:class:`linkacq.noise.JitterSampler`) needs ``C(kΔ)`` for ``k = 0 … L`` with
+``L`` up to ~10⁵–10⁶ lags (its circulant embedding spans several trial spans).  The numerical
+:meth:`~linkacq.spectra.Spectrum.autocovariance` (Filon over ~10³–10⁵ linear pieces) costs
+pieces × lags: seconds per process for a power law, minutes for a long table.
+
+Method
+------
+Let ``S̃`` be the piecewise-linear interpolant of ``S₁`` through its values at the uniform
+frequencies ``f_j = j δf`` inside the support ``[f_a, f_b]`` (``f_b = f_max``) and at the two
+ends (one-sided limits: a jump at ``f_a`` or ``f_max`` is represented exactly).  Written as hat
+functions ``Λ_j`` of half width ``δf`` plus four edge pieces, its cosine transform is exact::
+
+    C̃(τ) = δf sinc²(δf τ) Σ_{j_a<j<j_b} S_j cos(2π f_j τ) + Σ_edge ∫ L_e(f) cos(2π f τ) df,
+
+(the Fourier transform of ``Λ_j`` is ``δf sinc²(δf τ) e^{2πi f_j τ}``).  With ``δf = 1/(N Δ)``
+the sum at ``τ = kΔ`` is ``Re X_{k mod N}`` of one real FFT of length ``N`` and the edge pieces
+are four Filon terms per lag (the sum is a DCT-I of ``N/2 + 1`` points) (:func:`linkacq.spectra.base._filon_cosine`): cost
+``O(N log N + L)`` instead of ``O(pieces · L)``.  ``S̃ >= 0`` vanishes outside ``[f_a, f_max]``,
+so ``C̃`` is itself the autocovariance of a band-limited process (the sampler's reconstruction
+and embedding arguments apply unchanged).
+
+Error bound
+-----------
+``|C̃(τ) − C(τ)| <= ∫ |S̃ − S₁| df =: E`` for every τ.  Where the spectrum declares its
+*smooth pieces* (``_smooth_breaks()``: between consecutive breaks ``S₁`` is convex or concave —
+true of power laws, the log–log and linear segments of tables, flat plateaus), ``E`` is bounded
+exactly: on the union of the grid nodes and breaks, let ``P`` be the polyline through ``S₁``;
+on each sub-interval ``S₁ − P`` has one sign, so ``∫|S₁ − P| = |trapezoid − ∫S₁|`` with ``∫S₁``
+from the closed-form :meth:`~linkacq.spectra.Spectrum.variance`; and ``P − S̃`` is linear there,
+``∫|P − S̃| <= h (|g_l| + |g_r|)/2``.  The sum, plus a round-off allowance, is
+:attr:`LatticeAutocovariance.error`.  The grid ``δf`` is refined until ``E <= tol · σ²``.  For
+other spectra (no declared pieces) ``E`` is *estimated* (deviation at three points per cell
+times the cell width) and :attr:`LatticeAutocovariance.error_is_bound` is False.
+
+Where the target needs an FFT longer than :data:`FFT_MAX` (frequency ranges wider than ~10⁵
+of the smallest feature) the spectrum's own numerical autocovariance is used (``method =
+"filon"``, error ``LINEAR_RTOL · σ²``, cost pieces × lags; the cost model counts it).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, List
+
+import numpy as np
+from scipy import fft as sfft
+
+from .base import LINEAR_RTOL, Spectrum, _filon_cosine
+
+#: Target bound of the FFT autocovariance, relative to the spectrum's variance.
+ACF_TOL = 1e-6
+#: Largest bound accepted where the target needs an FFT longer than :data:`FFT_TARGET_MAX`.
+ACF_TOL_MAX = 1e-4
+#: FFT lengths N: smallest used, longest for the target tolerance, longest at all (a DCT-I of
+#: N/2 + 1 points: 16 MB kept, ~50 ms at 2^22).
+FFT_MIN = 4096
+FFT_TARGET_MAX = 1 << 22
+FFT_MAX = 1 << 22
+
+__all__ = ["LatticeAutocovariance", "SumLatticeAutocovariance", "numeric_autocovariance",
+           "ACF_TOL", "FFT_MAX"]
+
+
+def numeric_autocovariance(spectrum: Spectrum) -> bool:
+    """Whether ``spectrum`` has no closed-form autocovariance (the base class's Filon sum)."""
+    return type(spectrum).autocovariance is Spectrum.autocovariance
+
+
+def _fast_len(n: float) -> int:
+    n = int(min(max(math.ceil(n), FFT_MIN), 1 << 40))
+    return sfft.next_fast_len(n + (n % 2), real=True)
+
+
+class LatticeAutocovariance:
+    """``C(kΔ)`` of one band-limited spectrum at integer lags ``k`` (callable), with its error.
+
+    Parameters
+    ----------
+    spectrum : Spectrum
+        One-sided PSD [µrad²/Hz] with a finite ``f_max`` [Hz].
+    step : float
+        Lattice step Δ [s], ``> 0``.
+    tol : float, optional
+        Target bound of the error relative to the variance; default :data:`ACF_TOL`.
+
+    Attributes
+    ----------
+    method : str
+        ``"closed"`` (the spectrum's closed form), ``"fft"`` (this module's method) or
+        ``"filon"`` (the spectrum's numerical autocovariance, where an FFT would be too long).
+    error : float
+        Bound (or estimate, see ``error_is_bound``) of ``|C̃(kΔ) − C(kΔ)|`` [µrad²], all k.
+    error_is_bound : bool
+        True where ``error`` is a proven bound.
+    fft_length : int
+        ``N`` of the FFT (0 unless ``method == "fft"``).
+    """
+
+    def __init__(self, spectrum: Spectrum, step: float, *, tol: float = ACF_TOL) -> None:
+        if not (math.isfinite(step) and step > 0):
+            raise ValueError(f"step = {step!r} s is out of range: must be > 0 s and finite")
+        f_max = float(spectrum.f_max)
+        if not math.isfinite(f_max):
+            raise ValueError(f"{type(spectrum).__name__} has f_max = inf: the lattice "
+                             "autocovariance needs a band-limited spectrum")
+        self.spectrum = spectrum
+        self.step = float(step)
+        self.fft_length = 0
+        self.error = 0.0
+        self.error_is_bound = True
+        self.variance = float(spectrum.variance())
+        if not numeric_autocovariance(spectrum) or self.variance == 0.0:
+            self.method = "closed"
+            return
+        breaks = getattr(spectrum, "_smooth_breaks", None)
+        self._breaks = None if breaks is None else np.asarray(breaks(), float)
+        self.error_is_bound = self._breaks is not None
+        self._f_a = float(self._breaks[0]) if self._breaks is not None else 0.0
+        self._f_b = f_max
+        target = tol * self.variance
+        n = _fast_len(FFT_MIN)
+        best = None
+        for _ in range(6):
+            err = self._build(n)
+            if best is None or err < best[1]:
+                best = (n, err)
+            if err <= target or n >= FFT_MAX:
+                break
+            # the bound falls ~ δf² (smooth pieces and kinks): aim 30 % below the target
+            grow = math.sqrt(err / (0.7 * target))
+            nxt = _fast_len(n * min(max(grow, 1.5), 64.0))
+            if nxt > FFT_TARGET_MAX:
+                # accept a looser bound (<= ACF_TOL_MAX) rather than a longer FFT
+                if err <= ACF_TOL_MAX * self.variance:
+                    break
+                nxt = min(nxt, FFT_MAX)
+            n = nxt
+        if best[1] > ACF_TOL_MAX * self.variance:
+            self.method = "filon"
+            self.error = LINEAR_RTOL * self.variance
+            self.error_is_bound = True
+            self.fft_length = 0
+            self._spec = None
+            return
+        if best[0] != self.fft_length:
+            self._build(best[0])
+        self.method = "fft"
+
+    # -- construction -------------------------------------------------------------------------
+    def _build(self, n: int) -> float:
+        """Grid of FFT length ``n``: tables for the lags, returns the error bound [µrad²]."""
+        sp, step = self.spectrum, self.step
+        df = 1.0 / (n * step)
+        f_a, f_b = self._f_a, self._f_b
+        ja = int(math.ceil(f_a / df))
+        jb = int(math.floor(f_b / df))
+        if jb - ja < 2:
+            return math.inf
+        j = np.arange(ja, jb + 1)
+        fj = j * df
+        sj = np.asarray(sp.psd(fj), float)
+        s_a = float(sp.psd(np.nextafter(f_a, math.inf) if f_a > 0 else 0.0))
+        s_b = float(sp.psd(np.nextafter(f_b, -math.inf)))
+        if jb >= n // 2:
+            return math.inf                       # q = 1/(f_max Δ) <= 2: no room (never for q > 2)
+        # Σ_j x_j cos(2π jk/N), k = 0 … N/2, is half the DCT-I of x_0 … x_{N/2} (x_0 = 0 here)
+        x = np.zeros(n // 2 + 1)
+        x[ja + 1:jb] = sj[1:-1]
+        self._spec = 0.5 * sfft.dct(x, type=1)
+        self.fft_length = n
+        self._df = df
+        self._edges = (np.array([f_a, fj[0], fj[-1] - df, fj[-1]]),
+                       np.array([fj[0], fj[0] + df, fj[-1], f_b]),
+                       np.array([s_a, sj[0], 0.0, sj[-1]]),
+                       np.array([sj[0], 0.0, sj[-1], s_b]))
+        node_f = np.concatenate([[f_a], fj, [f_b]])
+        node_s = np.concatenate([[s_a], sj, [s_b]])
+        self.error = self._bound(node_f, node_s) if self._breaks is not None else \
+            self._estimate(node_f, node_s)
+        # round-off of the FFT sum and of the bound's own differences of variances
+        self.error += 64.0 * np.finfo(float).eps * self.variance * math.log2(n) \
+            + 4.0 * np.finfo(float).eps * self.variance * node_f.size
+        return self.error
+
+    def _bound(self, node_f: np.ndarray, node_s: np.ndarray) -> float:
+        """``∫|S̃ − S₁|`` bounded on the smooth pieces (module docstring)."""
+        sp = self.spectrum
+        br = self._breaks[(self._breaks > node_f[0]) & (self._breaks < node_f[-1])]
+        g = np.union1d(node_f, br)
+        is_break = np.isin(g, br)
+        left = np.asarray(sp.psd(g), float)       # S(g⁻) and S(g⁺): equal off the breaks
+        right = left.copy()
+        if br.size:
+            left[is_break] = sp.psd(np.nextafter(g[is_break], -math.inf))
+            right[is_break] = sp.psd(np.nextafter(g[is_break], math.inf))
+        # the ends: the interpolant's own one-sided values
+        right[0], left[-1] = node_s[0], node_s[-1]
+        lin = np.interp(g, node_f, node_s)
+        # np.interp at the (unique) end nodes gives the end values; interior nodes are exact
+        h = np.diff(g)
+        sl, sr = right[:-1], left[1:]
+        cum = np.asarray(sp.variance(g), float)
+        chord = np.abs(0.5 * h * (sl + sr) - np.diff(cum))
+        poly = 0.5 * h * (np.abs(sl - lin[:-1]) + np.abs(sr - lin[1:]))
+        return float(np.sum(chord) + np.sum(poly))
+
+    def _estimate(self, node_f: np.ndarray, node_s: np.ndarray) -> float:
+        """``∫|S̃ − S₁|`` estimated: largest deviation at ¼, ½, ¾ of each cell times its width."""
+        sp = self.spectrum
+        a, b = node_f[:-1], node_f[1:]
+        h = b - a
+        dev = np.zeros(h.size)
+        for u in (0.25, 0.5, 0.75):
+            f = a + u * h
+            lin = (1.0 - u) * node_s[:-1] + u * node_s[1:]
+            dev = np.maximum(dev, np.abs(np.asarray(sp.psd(f), float) - lin))
+        return float(np.sum(h * dev))
+
+    # -- values -------------------------------------------------------------------------------
+    def __call__(self, k: Any) -> np.ndarray:
+        """``C̃(kΔ)`` [µrad²] at integer lags ``k`` (any shape, sign irrelevant)."""
+        k = np.abs(np.asarray(k, dtype=np.int64))
+        if self.method != "fft":
+            return np.asarray(self.spectrum.autocovariance(k * self.step), float).reshape(k.shape)
+        n = self.fft_length
+        r = k % n
+        r = np.minimum(r, n - r)
+        out = self._df * np.sinc(k / n) ** 2 * self._spec[r]
+        out += _filon_cosine(*self._edges, (k * self.step).astype(float).ravel()).reshape(k.shape)
+        return out
+
+    def cost_per_lag(self) -> float:
+        """Element operations per lag (for :mod:`linkacq.cost`)."""
+        if self.method == "fft":
+            return 30.0
+        if self.method == "filon":
+            return float(self.spectrum.autocovariance_cost())
+        return 1.0
+
+    def setup_cost(self) -> float:
+        """Element operations of the construction (grid, bound, FFT)."""
+        return 40.0 * self.fft_length * max(1.0, math.log2(max(self.fft_length, 2)) / 4.0)
+
+
+class SumLatticeAutocovariance:
+    """``C(kΔ)`` of a sum of independent band-limited components: the sum of their
+    :class:`LatticeAutocovariance` (errors add)."""
+
+    def __init__(self, parts: List[Spectrum], step: float, *, tol: float = ACF_TOL) -> None:
+        self.parts = [LatticeAutocovariance(p, step, tol=tol) for p in parts]
+        self.step = float(step)
+
+    @property
+    def error(self) -> float:
+        """Bound of the error [µrad²] (sum of the parts')."""
+        return float(sum(p.error for p in self.parts))
+
+    @property
+    def error_is_bound(self) -> bool:
+        return all(p.error_is_bound for p in self.parts)
+
+    @property
+    def methods(self) -> List[str]:
+        return [p.method for p in self.parts]
+
+    def __call__(self, k: Any) -> np.ndarray:
+        return sum(p(k) for p in self.parts)
+
+    def cost_per_lag(self) -> float:
+        return float(sum(p.cost_per_lag() for p in self.parts))
+
+    def setup_cost(self) -> float:
+        return float(sum(p.setup_cost() for p in self.parts))
