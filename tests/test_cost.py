@@ -298,16 +298,34 @@ def test_quick_figures_monte_carlo_points_are_not_refused(monkeypatch):
     assert len(seen) >= 20 and not refused, refused[:3]
 
 
-def test_a_long_psd_table_is_refused_by_its_autocovariance_cost():
-    """A tabulated spectrum's autocovariance costs one sum over its pieces per lag of the
-    sampler's embedding: 5,000 rows up to 5 Hz measured 11.6 s for 50 trials (a fuzzed
-    20,000-row table ran for minutes). Refused before computing, naming psd_table, its rows and
-    what fits; 1,000 rows at 1 Hz (measured < 1 s) still run."""
-
-    def table(n):
-        return Scenario(psd_shape="table", psd_table=[[1e-3 * (i + 1), 1.0] for i in range(n)])
-
-    with pytest.raises(cost.CostError, match=r"psd_table = 5,000 rows up to 5 Hz: .* rows fit"):
-        mc.run(table(5000), 50, seed=0, executor="serial")
-    res = mc.run(table(1000), 20, seed=0, executor="serial")
+def test_a_long_psd_table_runs_and_a_too_wide_one_is_refused():
+    """The sampler's autocovariance is one DCT on a uniform frequency grid (spectra.lattice):
+    a 20,000-row table (one sum over its pieces per lag before: minutes) is accepted and runs.
+    A table spanning 10 decades with a 1/f floor needs too fine a grid for the FFT over too wide
+    a band; its fallback (pieces × lags) is refused before computing, naming psd_table, its
+    band and what to change."""
+    long = Scenario(psd_shape="table", psd_table=[[1e-3 * (i + 1), 1.0] for i in range(20000)])
+    assert cost.check_mc(long, 20).work < cost.limits().max_work
+    res = mc.run(long, 20, seed=0, executor="serial")
     assert res.trials == 20
+    wide = Scenario(psd_shape="table", psd_table=[[f, 1.0 / f] for f in np.geomspace(1e-7, 1e3, 200)])
+    with pytest.raises(cost.CostError, match=r"psd_table = 200 rows from 1e-07 to 1000 Hz: too "
+                                             r"wide a band .* raise its lowest"):
+        mc.run(wide, 20, seed=0, executor="serial")
+    with pytest.raises(cost.CostError, match=r"f_high .* fits with f_high"):
+        cost.check_mc(Scenario(psd_shape="powerlaw", f_low=1e-7, f_high=1e3), 20)
+
+
+@pytest.mark.parametrize("cell", ["M1/pl1/hsm/dof1", "M1/table/nlpm/dof2", "M2/pl1/hsm/dof1",
+                                  "M2/pl2/nlpm/dof1", "M2/table/hsm/dof2", "M2/sum/nlpm/dof2"])
+def test_band_limited_matrix_cells_are_not_refused(cell):
+    """The issue's matrix cells with numerical spectra (power laws, tables) pass the cost check
+    at the default limits (their warm-up measured 0.1–0.5 s, 0.2–3 ms per trial)."""
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "benchmarks"))
+    import bench_matrix
+
+    geometry, kw = dict(bench_matrix.cells())[cell]
+    est = cost.check_mc(preset(geometry, **kw), 100)
+    assert est.work < cost.limits().max_work

@@ -180,3 +180,13 @@ def test_sampler_covariance_within_its_reported_bound(sp):
     want = np.asarray(sp.autocovariance(t[:, None] - t[None, :]))
     assert js.covariance_error <= 1e-3
     assert np.max(np.abs(got - want)) / js.variance <= js.covariance_error + LINEAR_RTOL
+
+
+def test_narrow_band_table_far_from_zero():
+    """A band-pass table [100, 100.5] Hz: the grid still puts enough cells inside the band."""
+    sp = TabulatedSpectrum([100.0, 100.2, 100.5], [1.0, 2.0, 1.0])
+    acf = LatticeAutocovariance(sp, 1 / 402.0)
+    assert acf.method == "fft"
+    k = np.arange(0, 3000, 7)
+    want = np.asarray(sp.autocovariance(k / 402.0))
+    assert np.max(np.abs(acf(k) - want)) <= acf.error + LINEAR_RTOL * float(sp.variance())

@@ -305,15 +305,19 @@ def check_mc(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> Esti
     if est.fits():
         return est
     acf = est.sizes.get("autocovariance pieces × lags", 0.0)
-    if sc.psd_shape == "table" and sc.psd_table and acf > 0.5 * est.work:
+    if acf > 0.5 * est.work and sc.psd_shape == "table" and sc.psd_table:
+        # the sampler's FFT autocovariance (spectra.lattice) needs a frequency grid finer than
+        # the spectrum's lowest features over its whole band; too wide a band falls back to
+        # one sum over the linear pieces per lag (a power law: the generic message, f_high)
         lim = limits()
-        rows = len(sc.psd_table)
-        most = int(rows * lim.max_work / est.work)
+        f = [r[0] for r in sc.psd_table]
+        what = (f"psd_table = {len(f):,} rows from {min(f):g} to {max(f):g} Hz",
+                "raise its lowest non-zero frequency or cut its top")
         raise CostError(
-            f"psd_table = {rows:,} rows up to {max(r[0] for r in sc.psd_table):g} Hz: the jitter "
-            f"sampler's autocovariance needs {_count(acf)} piece-lag sums ({_count(est.work)} element "
-            f"operations in all, limit {lim.max_work:.3g}, {ENV_MAX_WORK} or --max-work): at "
-            f"this band edge about {most:,} rows fit — resample the table (e.g. log-spaced)")
+            f"{what[0]}: too wide a band for the jitter sampler's FFT autocovariance (about 1e5 "
+            f"between the lowest spectral feature and the band edge); its piece sums would need "
+            f"{_count(acf)} piece-lag sums ({_count(est.work)} element operations in all, limit "
+            f"{lim.max_work:.3g}, {ENV_MAX_WORK} or --max-work): {what[1]}")
     drivers = _mc_drivers(sc, est)
     return check(est, sc, lambda s: mc_estimate(s, trials, estimator), drivers)
 

@@ -193,6 +193,13 @@ _WORK_UNIT = 4.0
 _FLOPS_PER_UNIT = 3.0 * 300.0
 
 
+#: Work per jitter lattice point and axis of the circulant-embedding sampler (non-BLWGN band-
+#: limited jitter): measured 60–200 ns per point of the mean trial span on M1 / M2 power laws,
+#: tables and sums, HSM and NLPM, 1 and 2 dof, σ_uc and 4 σ_uc (benchmarks/bench_matrix.py
+#: cells, one loaded core), i.e. 2–7 units of ~30 ns; 8 keeps it an upper bound.
+_WORK_EMBED_POINT = 8.0
+
+
 def _windows_per_side(sc: Scenario) -> float:
     from .. import analytic
 
@@ -209,7 +216,9 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
     jitter lattice step), per trial: HSM samples K·(passage/dt + 2), NLPM Simpson nodes
     K·(passage/T_int + 3)·(m + 1), LIM windows n = 2J·K (an n × n covariance per trial), and
     the band-limited jitter lattice over the trial's span (K − 1)·T_rev(r) / Δ at the mean
-    target radius (Eq. 8; the rows of one block add up) and at R_max (the longest row).
+    target radius (Eq. 8; the rows of one block add up) and at R_max (the longest row); for
+    numerical spectra the sampler's lag autocovariance (once per process, counted as if per
+    trial: its FFT set-up and lags, or pieces × lags where the band is too wide for the FFT).
     """
     from ..mc.plan import plan_for
     from ..runtime import BLOCK_TRIALS
@@ -284,18 +293,29 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         embed = 0.0 if sampler.nyquist_lattice else 2.0 * sampler.max_embedding_factor
         sizes["jitter lattice points per trial"] = lat_mean
         trial_bytes += axes * _BYTES_LATTICE * lat_mean
-        trial_work += axes * _WORK_UNIT * lat_max * (1.0 + embed)
+        if embed:
+            # per row: a complex FFT of M ≈ 4–8 lattice spans for two rows, M normals, the
+            # scaling and the interpolation; the rows of a block average the mean span
+            trial_work += axes * _WORK_EMBED_POINT * lat_mean
+        else:
+            trial_work += axes * _WORK_UNIT * lat_max
         if embed and plan.spectrum is not None:
             # the embedding's autocovariance at up to (factor/2)·lattice-span lags, once per
-            # process (cached across sizes), each lag one sum over the ACF's pieces: a
-            # 20,000-row table at f up to 20 Hz ran for minutes. Counted as if per trial, at
-            # half a unit per piece-lag: measured 6–15 ns each (M1 power law 1 s for 1.6e8;
-            # 1,000- and 5,000-row tables 0.6 s for 4.1e7 and 11.6 s for 1.0e9)
+            # process (cached across sizes), counted as if per trial.  Numerical spectra take
+            # one DCT of the PSD on a uniform grid (spectra.lattice: ~30 units per lag plus the
+            # set-up) unless their band is too wide for it; then each lag is one sum over the
+            # ACF's pieces, half a unit per piece-lag: measured 6–15 ns each (M1 power law 1 s
+            # for 1.6e8; 1,000- and 5,000-row tables 0.6 s for 4.1e7 and 11.6 s for 1.0e9)
             lags = 0.5 * sampler.max_embedding_factor * lat_max
-            acf = float(plan.spectrum.autocovariance_cost())
-            if acf > 1.0:
-                sizes["autocovariance pieces × lags"] = lags * acf
-                trial_work += 0.5 * lags * acf
+            table = sampler.lag_table
+            for part in table.parts:
+                if part.method == "filon":
+                    acf = float(part.spectrum.autocovariance_cost())
+                    sizes["autocovariance pieces × lags"] = (
+                        sizes.get("autocovariance pieces × lags", 0.0) + lags * acf)
+                    trial_work += 0.5 * lags * acf
+                elif part.method == "fft":
+                    trial_work += lags * part.cost_per_lag() + part.setup_cost()
         chunk_bytes = max(chunk_bytes, axes * _F8 * lat_max * (2.0 + embed))
         if embed:  # noise.JitterSampler._coarse: ~128 MB of complex FFT work space per pass
             chunk_bytes += 2.0 * (1 << 23) * 16

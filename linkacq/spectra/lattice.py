@@ -123,7 +123,11 @@ class LatticeAutocovariance:
         target = tol * self.variance
         n = _fast_len(FFT_MIN)
         best = None
+        width = self._f_b - self._f_a              # a narrow band: at least 64 grid cells in it
+        n = _fast_len(max(FFT_MIN, min(64.0 / (width * self.step), 2.0 * FFT_MAX)))
         for _ in range(6):
+            if n > FFT_MAX:
+                break
             err = self._build(n)
             if best is None or err < best[1]:
                 best = (n, err)
@@ -131,6 +135,8 @@ class LatticeAutocovariance:
                 break
             # the bound falls ~ δf² (smooth pieces and kinks): aim 30 % below the target
             grow = math.sqrt(err / (0.7 * target))
+            if n * math.sqrt(err / (ACF_TOL_MAX * self.variance)) > 4 * FFT_MAX:
+                break                             # hopeless (too wide a band): no long FFTs
             nxt = _fast_len(n * min(max(grow, 1.5), 64.0))
             if nxt > FFT_TARGET_MAX:
                 # accept a looser bound (<= ACF_TOL_MAX) rather than a longer FFT
@@ -138,7 +144,7 @@ class LatticeAutocovariance:
                     break
                 nxt = min(nxt, FFT_MAX)
             n = nxt
-        if best[1] > ACF_TOL_MAX * self.variance:
+        if best is None or best[1] > ACF_TOL_MAX * self.variance:
             self.method = "filon"
             self.error = LINEAR_RTOL * self.variance
             self.error_is_bound = True
@@ -235,14 +241,17 @@ class LatticeAutocovariance:
     def cost_per_lag(self) -> float:
         """Element operations per lag (for :mod:`linkacq.cost`)."""
         if self.method == "fft":
-            return 30.0
+            return 10.0  # sinc², four Filon edge terms: measured ~290 ns per lag
         if self.method == "filon":
             return float(self.spectrum.autocovariance_cost())
         return 1.0
 
     def setup_cost(self) -> float:
-        """Element operations of the construction (grid, bound, FFT)."""
-        return 40.0 * self.fft_length * max(1.0, math.log2(max(self.fft_length, 2)) / 4.0)
+        """Element operations of the construction (grid, bound and DCT, a few refinements):
+        measured 5–80 ms for N = 7e4 … 8e5 (M1 / M2 power laws and tables), ~3 units per N,
+        plus the bound's evaluations at every smooth-piece break (table row)."""
+        breaks = 0 if getattr(self, "_breaks", None) is None else self._breaks.size
+        return 4.0 * self.fft_length + 40.0 * breaks
 
 
 class SumLatticeAutocovariance:
