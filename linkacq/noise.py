@@ -98,11 +98,16 @@ from scipy import fft as sfft
 from scipy import special
 
 from .spectra import BLWGN, Lorentzian, PowerLaw, Spectrum, SumSpectrum, TabulatedSpectrum
+from .spectra.lattice import split_low_jump
 
 #: Nyquist construction (BLWGN): sources drawn beyond each end of a row's lattice span
 #: [Nyquist steps], and the largest neglected variance of the tail sources beyond them [σ²].
 NYQUIST_PAD = 8
 NYQUIST_TAIL_TOL = 1e-14
+#: Largest circulant of the slow part's lattice (a jump at the low end of the support, see
+#: :func:`linkacq.spectra.lattice.split_low_jump`), in lattice spans: its lattice is ~100×
+#: coarser than the fast part's, so a long circulant (small leakage of the jump) is cheap.
+SLOW_EMBEDDING_FACTOR = 128
 
 __all__ = [
     "timmer_koenig",
@@ -340,7 +345,17 @@ class JitterSampler:
                     f"cannot sample {type(c).__name__} exactly: its spectrum never vanishes "
                     "(f_max = inf) and it is not a Lorentzian (Ornstein–Uhlenbeck); give it an "
                     "upper cut-off frequency")
-        self.variance = float(sum(s * s for s, _ in self._ou) + sum(float(c.variance()) for c in band))
+        # a jump at the low end of a numerical component's support goes to a slow part on a
+        # coarse lattice of its own (spectra.lattice.split_low_jump: embedding error ~1e-3 -> ~1e-6)
+        self._children: List["JitterSampler"] = []
+        slow: List[Spectrum] = []
+        for i, c in enumerate(band):
+            parts = split_low_jump(c)
+            if parts is not None:
+                slow.append(parts[0])
+                band[i] = parts[1]
+        self.variance = float(sum(s * s for s, _ in self._ou) + sum(float(c.variance()) for c in band)
+                              + sum(float(c.variance()) for c in slow))
         self.embedding_error = 0.0
         self._embeddings: Dict[int, Tuple[np.ndarray, float]] = {}
         # autocovariance at lags k·step, k = 0, 1, …: shared by every embedding size (a
@@ -373,6 +388,13 @@ class JitterSampler:
                 self._grid_unit = step / self._grid_phases
             self._band_cov = _SumCovariance(band)
             self._band_parts = band
+            if slow:
+                # the slow part is sampled on its own coarse lattice at this lattice's points
+                # (commensurate: dt_hint = Δ) and added to them before the interpolation
+                self._children.append(JitterSampler(
+                    slow[0] if len(slow) == 1 else SumSpectrum(slow), step, tol,
+                    oversampling=q, embedding_tol=embedding_tol,
+                    max_embedding_factor=SLOW_EMBEDDING_FACTOR))
             band_frac = f_max * step                      # passband edge in cycles/step (<1/2)
             self._beta_coef = math.pi * (1.0 - 2.0 * band_frac)
             for k in range(4, 65):
@@ -392,6 +414,7 @@ class JitterSampler:
         if n_c in self._embeddings:
             return self._embeddings[n_c]
         m = _even_fast_len(max(4 * n_c, 1024))
+        best = None
         while True:
             k = np.arange(m // 2 + 1)
             lag_c = self._lag_cov
@@ -407,9 +430,14 @@ class JitterSampler:
             wt[0] = wt[-1] = 1.0
             total = float(np.sum(wt * np.abs(lam)))
             neg = float(-np.sum(wt * np.minimum(lam, 0.0))) / total if total > 0 else 0.0
+            # the leakage is not monotone in M where the spectrum has a soft step (a ramp the
+            # taper's kernel starts to resolve): keep the best size tried
+            if best is None or neg < best[0]:
+                best = (neg, lam, m)
             if neg <= self.embedding_tol or 2 * m > max(self.max_embedding_factor * n_c, 4096):
                 break
             m = _even_fast_len(2 * m)
+        neg, lam, m = best
         full = np.concatenate([lam, lam[-2:0:-1]])
         out = (np.sqrt(np.maximum(full, 0.0) / m), neg)
         self._embeddings[n_c] = out
@@ -446,10 +474,13 @@ class JitterSampler:
         ``embedding_error`` is the largest met so far (it depends on the rows' lattice spans)."""
         if self._band_cov is None or not self.variance > 0:
             return 0.0
-        share = float(sum(float(c.variance()) for c in self._band_parts)) / self.variance
+        slow = sum(ch.variance for ch in self._children)
+        fast = float(sum(float(c.variance()) for c in self._band_parts))
         lam2 = self.lebesgue_constant ** 2
-        return float((self.interpolation_error + lam2 * self.embedding_error) * share
-                     + lam2 * self.autocovariance_error)
+        # the slow part's lattice values (its own bound) enter the interpolation like the rest
+        return float((self.interpolation_error * (fast + slow) + lam2 * self.embedding_error * fast
+                      + lam2 * sum(ch.covariance_error * ch.variance for ch in self._children))
+                     / self.variance + lam2 * self.autocovariance_error)
 
     # -- BLWGN: i.i.d. Nyquist samples, sinc-interpolated to the lattice ----------------------
     def _nyquist_setup(self, band: List[Spectrum], step: float) -> Dict[str, Any] | None:
@@ -639,6 +670,8 @@ class JitterSampler:
             rows = np.flatnonzero(sizes == n_c)
             t0 = _time.perf_counter()
             coarse = self._coarse(rows.size, int(n_c), rng)
+            for child in self._children:                  # + the slow part at the lattice points
+                coarse += child.sample((lo[rows] + np.arange(int(n_c))) * self.step, rng)
             fft_s += _time.perf_counter() - t0
             on = np.zeros(rows.size, bool) if grid is None else grid[0][rows]
             if not on.all():
@@ -751,7 +784,7 @@ class JitterSampler:
     def lattice_only(self) -> bool:
         """Whether the process is band-limited only (no OU part): then :meth:`lattice_flat`
         and :meth:`kernel_weights` reproduce :meth:`sample` exactly."""
-        return self._band_cov is not None and not self._ou
+        return self._band_cov is not None and not self._ou and not self._children
 
     # (public views of the decomposition, read by linkacq.mc: issue 14 "Structure")
     @property
@@ -928,6 +961,8 @@ class JitterSampler:
             self.embedding_error = max(self.embedding_error, neg)
             lag_cov = sfft.ifft(amp ** 2 * amp.size).real[:n_c]      # realised c_k after clipping
             toep = lag_cov[np.abs(np.arange(n_c)[:, None] - np.arange(n_c)[None, :])]
+            for child in self._children:
+                toep = toep + child.implied_covariance((lo + np.arange(n_c)) * self.step)
         taps = np.arange(-k_half + 1, k_half + 1)
         idx = (j0 - lo)[:, None] + taps[None, :]
         wts = _kernel(s[:, None] - (j0[:, None] + taps[None, :]), k_half, self._beta)

@@ -190,3 +190,50 @@ def test_narrow_band_table_far_from_zero():
     k = np.arange(0, 3000, 7)
     want = np.asarray(sp.autocovariance(k / 402.0))
     assert np.max(np.abs(acf(k) - want)) <= acf.error + LINEAR_RTOL * float(sp.variance())
+
+
+# --- a jump at the low end of the support: slow + fast parts ---------------------------------
+from linkacq.spectra.lattice import split_low_jump  # noqa: E402
+
+
+@pytest.mark.parametrize("sp", [_resonance_table(120), _resonance_table(1000),
+                                TabulatedSpectrum([0.1, 0.5, 2.0, 100.0], [3.0, 3.0, 0.5, 1e-3])])
+def test_split_parts_are_nonnegative_and_add_up(sp):
+    slow, fast = split_low_jump(sp)
+    f = np.concatenate([np.geomspace(float(sp.f[0]), sp.f_max, 200_001), sp.f, slow._f])
+    s, a, b = np.asarray(sp.psd(f)), slow.psd(f), np.asarray(fast.psd(f))
+    assert np.all(a >= 0) and np.all(a <= s) and np.all(b >= 0)
+    np.testing.assert_allclose(a + b, s, rtol=1e-12, atol=0)
+    assert float(slow.variance()) + float(fast.variance()) == pytest.approx(float(sp.variance()),
+                                                                            rel=1e-12)
+    # the fast part starts at ~0 (the jump went to the slow part)
+    f_a = float(sp.f[0])
+    assert float(fast.psd(f_a * (1 + 1e-12))) <= 1e-3 * float(sp.psd(f_a))
+
+
+def test_split_only_where_the_support_starts_with_a_jump():
+    assert split_low_jump(PowerLaw(1.0, 1.0, 0.01, 1.0)) is None          # support from 0 Hz
+    assert split_low_jump(TabulatedSpectrum([0.0, 0.1, 1.0], [1.0, 1.0, 0.1])) is None
+    assert split_low_jump(TabulatedSpectrum([0.1, 0.2, 1.0], [0.0, 1.0, 0.1])) is None  # from 0
+    assert split_low_jump(TabulatedSpectrum([0.3, 0.5, 1.0], [1.0, 1.0, 0.1])) is None  # too high
+
+
+@pytest.mark.parametrize("sp, hint, gap", [
+    (_resonance_table(120), 0.3, 400.0),                                        # M1 band
+    (_resonance_table(120, lo=1.0, hi=1000.0, peaks=(40.0, 300.0)), 3e-4, 0.4),  # M2 band
+])
+def test_sampler_with_a_slow_part_realises_the_covariance(sp, hint, gap):
+    """The slow part (coarse lattice, added at the fine lattice points) and the fast part
+    together realise C(τ) within the reported bound, over blocks far apart; the bound is
+    the issue's (<= 1e-3 σ²) and smaller than without the split."""
+    js = noise.JitterSampler(sp, dt_hint=hint)
+    assert len(js._children) == 1 and js._children[0].step > 10 * js.step
+    t = np.concatenate([np.arange(20) * hint, gap + np.arange(20) * hint])
+    got = js.implied_covariance(t)
+    want = np.asarray(sp.autocovariance(t[:, None] - t[None, :]))
+    assert js.covariance_error <= 1e-3
+    assert np.max(np.abs(got - want)) / js.variance <= js.covariance_error + LINEAR_RTOL
+    x = js.sample(np.broadcast_to(t, (4000, t.size)), np.random.default_rng(3))
+    emp = x.T @ x / x.shape[0]
+    # sampling error of a covariance from 4000 rows: sd <= sqrt(2/4000) σ² (Gaussian); 5 sd
+    assert np.max(np.abs(emp - want)) / js.variance <= 5 * math.sqrt(2 / 4000)

@@ -65,7 +65,11 @@ __all__ = ["LatticeAutocovariance", "SumLatticeAutocovariance", "numeric_autocov
 
 
 def numeric_autocovariance(spectrum: Spectrum) -> bool:
-    """Whether ``spectrum`` has no closed-form autocovariance (the base class's Filon sum)."""
+    """Whether ``spectrum`` has no closed-form autocovariance (the base class's Filon sum, or a
+    class that says so with ``lattice_fft = True``)."""
+    flag = getattr(type(spectrum), "lattice_fft", None)
+    if flag is not None:
+        return bool(flag)
     return type(spectrum).autocovariance is Spectrum.autocovariance
 
 
@@ -283,3 +287,155 @@ class SumLatticeAutocovariance:
 
     def setup_cost(self) -> float:
         return float(sum(p.setup_cost() for p in self.parts))
+
+
+# --------------------------------------------------------------------------------------------
+# a jump at the low end of the support: split off a slow part (JitterSampler, coarse lattice)
+# --------------------------------------------------------------------------------------------
+#: The slow part of :func:`split_low_jump` spans ``[f_a, SPLIT_TOP · f_a]``; its weight is 1 up
+#: to ``SPLIT_KNEE · f_a`` and falls as a raised cosine to 0 at the top; its nodes are a
+#: geometric grid of ratio ``1 + 1/SPLIT_CELLS`` (plus the spectrum's own breaks).
+SPLIT_KNEE = 2.0
+SPLIT_TOP = 8.0
+SPLIT_CELLS = 32
+#: ... and reaches at least ``f_max / SPLIT_TOP_OF_BAND``.
+SPLIT_TOP_OF_BAND = 64.0
+
+
+class PiecewiseLinearSpectrum(Spectrum):
+    """PSD linear in ``f`` between the points ``(f_i, s_i)``, zero outside ``[f_0, f_n]``
+    (one-sided, µrad²/Hz); its autocovariance is the exact Filon sum over the pieces.
+
+    Built by :func:`split_low_jump` (the slow part of a spectrum); not a scenario shape.
+    """
+
+    shape = ""
+    lattice_fft = True  # many pieces: spectra.lattice's FFT path (bound: linear between nodes)
+
+    def __init__(self, f: np.ndarray, s: np.ndarray) -> None:
+        self._f = np.asarray(f, float)
+        self._s = np.asarray(s, float)
+        self._cum = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(self._f)
+                                                     * (self._s[1:] + self._s[:-1]))])
+
+    @property
+    def f_max(self) -> float:
+        return float(self._f[-1])
+
+    def psd(self, f: Any) -> Any:
+        x = np.abs(np.asarray(f, float))
+        inside = (x >= self._f[0]) & (x <= self._f[-1])
+        return np.where(inside, np.interp(x, self._f, self._s), 0.0)
+
+    def variance(self, f_max: Any = np.inf) -> Any:
+        x = np.clip(np.asarray(f_max, float), self._f[0], self._f[-1])
+        i = np.clip(np.searchsorted(self._f, x, side="right") - 1, 0, self._f.size - 2)
+        d = x - self._f[i]
+        slope = (self._s[i + 1] - self._s[i]) / (self._f[i + 1] - self._f[i])
+        out = self._cum[i] + self._s[i] * d + 0.5 * slope * d * d
+        return out[()] if np.ndim(out) == 0 else out
+
+    def autocovariance(self, tau: Any) -> Any:
+        t = np.abs(np.asarray(tau, float))
+        out = _filon_cosine(*self._pieces(), t)
+        return out[()] if np.ndim(out) == 0 else out
+
+    def autocovariance_cost(self) -> float:
+        return float(self._f.size - 1)
+
+    def _pieces(self):
+        return self._f[:-1], self._f[1:], self._s[:-1], self._s[1:]
+
+    def _smooth_breaks(self) -> np.ndarray:
+        return self._f
+
+    def _params(self):
+        return {"f": self._f.tolist(), "psd": self._s.tolist()}
+
+
+class RemainderSpectrum(Spectrum):
+    """``S₁ − S_slow`` (>= 0 by construction, see :func:`split_low_jump`): the fast part.
+
+    Between the breaks of ``S₁`` and the nodes of ``S_slow`` it is ``S₁`` minus a linear
+    function, so convex or concave where ``S₁`` is: the lattice bound applies unchanged.
+    """
+
+    shape = ""
+    lattice_fft = True  # numerical: spectra.lattice's FFT path (its autocovariance is a check)
+
+    def __init__(self, full: Spectrum, slow: PiecewiseLinearSpectrum) -> None:
+        self.full, self.slow = full, slow
+
+    @property
+    def f_max(self) -> float:
+        return float(self.full.f_max)
+
+    def psd(self, f: Any) -> Any:
+        return np.maximum(np.asarray(self.full.psd(f), float) - self.slow.psd(f), 0.0)
+
+    def variance(self, f_max: Any = np.inf) -> Any:
+        return np.asarray(self.full.variance(f_max), float) - self.slow.variance(f_max)
+
+    def autocovariance(self, tau: Any) -> Any:
+        return np.asarray(self.full.autocovariance(tau), float) - self.slow.autocovariance(tau)
+
+    def autocovariance_cost(self) -> float:
+        return self.full.autocovariance_cost() + self.slow.autocovariance_cost()
+
+    def _smooth_breaks(self) -> np.ndarray:
+        return np.union1d(self.full._smooth_breaks(), self.slow._f)
+
+    def _params(self):
+        return {"full": self.full.to_dict(), "slow": self.slow.to_dict()}
+
+
+def split_low_jump(spectrum: Spectrum):
+    """``(slow, fast)`` with ``slow + fast = spectrum`` (both >= 0), or ``None``.
+
+    Where ``S₁`` jumps from 0 to ``S₁(f_a⁺) > 0`` at the low end ``f_a > 0`` of its support (a
+    table whose first row is not at 0 Hz), the circulant embedding of the lattice covariance
+    leaks negative eigenvalues around ``±f_a`` (their share ~1e-3 of σ² for a 1/f floor, falling
+    only like 1/M).  The slow part takes the jump: a piecewise-linear PSD ``S_slow <= S₁`` on
+    ``[f_a, f_top]``, ``f_top = max(8 f_a, f_max/64)``, whose nodes (a geometric grid of cells
+    f/32 wide and the spectrum's breaks) carry
+    ``w(f_i) (S₁(f_i) − e)`` with ``w`` = 1 up to 2 f_a falling as a raised cosine to 0 at
+    ``f_top``, and ``e`` the largest excess of the chord over ``S₁`` in the neighbouring cells
+    (on a cell where ``S₁`` is convex, ``chord − S₁`` is concave and vanishes at the ends, so its
+    maximum is at most ``2 (trapezoid − ∫S₁)/h``; 0 where ``S₁`` is concave).  The fast part
+    ``S₁ − S_slow`` is then ``<= 2e`` near ``f_a`` (no jump) and rises smoothly to ``S₁``.
+    The slow part's lattice is coarse (Δ ~ 1/(32 f_a)), so a circulant of ~100× its span stays
+    cheap and leaks little.
+    """
+    breaks = getattr(spectrum, "_smooth_breaks", None)
+    if breaks is None or not numeric_autocovariance(spectrum):
+        return None
+    br = np.asarray(breaks(), float)
+    f_a, f_max = float(br[0]), float(spectrum.f_max)
+    # the fast part's rise must be wide against the embedding kernel's resolution 1/(8 T) of
+    # short rows (M2: T ~ 1 s): at least f_max/64 (the slow lattice stays ≥ 16× coarser)
+    top, knee = max(SPLIT_TOP * f_a, f_max / SPLIT_TOP_OF_BAND), SPLIT_KNEE * f_a
+    if not f_a > 0 or 4.0 * top > f_max:
+        return None
+    if not float(spectrum.psd(np.nextafter(f_a, math.inf))) > 0:
+        return None
+    n_geo = math.ceil(math.log(top / f_a) / math.log1p(1.0 / SPLIT_CELLS))   # cells f/32 wide
+    g = np.union1d(f_a * np.exp(np.linspace(0.0, math.log(top / f_a), n_geo + 1)),
+                   br[(br > f_a) & (br < top)])
+    g[-1] = top
+    right = np.asarray(spectrum.psd(np.nextafter(g, math.inf)), float)   # S(g⁺)
+    left = np.asarray(spectrum.psd(np.nextafter(g, -math.inf)), float)   # S(g⁻)
+    h = np.diff(g)
+    excess = 0.5 * h * (right[:-1] + left[1:]) - np.diff(np.asarray(spectrum.variance(g), float))
+    e = np.maximum(2.0 * excess / h, 0.0) * (1.0 + 1e-9) + 1e-15 * right[:-1]
+    lo_ok = right[:-1] - e          # bound of the cell's left node
+    hi_ok = left[1:] - e            # bound of its right node
+    bad = (lo_ok < 0) | (hi_ok < 0)
+    lo_ok[bad] = 0.0
+    hi_ok[bad] = 0.0
+    v = np.full(g.size, np.inf)
+    v[:-1] = np.minimum(v[:-1], lo_ok)
+    v[1:] = np.minimum(v[1:], hi_ok)
+    u = np.clip((g - knee) / (top - knee), 0.0, 1.0)
+    w = 0.5 * (1.0 + np.cos(np.pi * u))
+    slow = PiecewiseLinearSpectrum(g, np.maximum(w * v, 0.0))
+    return slow, RemainderSpectrum(spectrum, slow)
