@@ -237,3 +237,22 @@ def test_sampler_with_a_slow_part_realises_the_covariance(sp, hint, gap):
     emp = x.T @ x / x.shape[0]
     # sampling error of a covariance from 4000 rows: sd <= sqrt(2/4000) σ² (Gaussian); 5 sd
     assert np.max(np.abs(emp - want)) / js.variance <= 5 * math.sqrt(2 / 4000)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_tables_and_steps_stay_within_the_bound(seed):
+    """Random tables (log-spaced rows over 1–4 decades, random levels, first row at 0 Hz or
+    not) at random lattice steps (q = 2.2 … 8, so odd and even FFT lengths are tried)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 40))
+    lo = 10.0 ** rng.uniform(-3, 1)
+    f = lo * np.geomspace(1.0, 10.0 ** rng.uniform(1, 4), n)
+    s = 10.0 ** rng.uniform(-2, 2, n)
+    if seed % 2:
+        f, s = np.concatenate([[0.0], f]), np.concatenate([[s[0]], s])
+    sp = TabulatedSpectrum(f, s)
+    step = 1.0 / (rng.uniform(2.2, 8.0) * f[-1])
+    acf = LatticeAutocovariance(sp, step, tol=10.0 ** rng.uniform(-7, -4))
+    k = np.unique(np.concatenate([np.arange(0, 200), rng.integers(0, 10**6, 200)]))
+    err = np.max(np.abs(acf(k) - np.asarray(sp.autocovariance(k * step))))
+    assert err <= acf.error + LINEAR_RTOL * float(sp.variance()), (acf.method, acf.fft_length)

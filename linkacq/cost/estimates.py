@@ -297,6 +297,13 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
             # per row: a complex FFT of M ≈ 4–8 lattice spans for two rows, M normals, the
             # scaling and the interpolation; the rows of a block average the mean span
             trial_work += axes * _WORK_EMBED_POINT * lat_mean
+            for child in sampler._children:
+                # a slow part (noise.JitterSampler, spectra.lattice.split_low_jump): its coarse
+                # lattice (circulant up to SLOW_EMBEDDING_FACTOR spans) and its interpolation
+                # onto every fine lattice point
+                ratio = sampler.step / child.step
+                trial_work += axes * _WORK_EMBED_POINT * lat_mean * (
+                    1.0 + ratio * child.max_embedding_factor / 8.0)
         else:
             trial_work += axes * _WORK_UNIT * lat_max
         if embed and plan.spectrum is not None:

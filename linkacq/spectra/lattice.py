@@ -50,8 +50,9 @@ from scipy import fft as sfft
 
 from .base import LINEAR_RTOL, Spectrum, _filon_cosine
 
-#: Target bound of the FFT autocovariance, relative to the spectrum's variance.
-ACF_TOL = 1e-6
+#: Target bound of the FFT autocovariance, relative to the spectrum's variance (x L² ≈ 3.5
+#: in the sampler's covariance_error: ~4e-5 σ² of the issue's 1e-3).
+ACF_TOL = 1e-5
 #: Largest bound accepted where the target needs an FFT longer than :data:`FFT_TARGET_MAX`.
 ACF_TOL_MAX = 1e-4
 #: FFT lengths N: smallest used, longest for the target tolerance, longest at all (a DCT-I of
@@ -74,8 +75,12 @@ def numeric_autocovariance(spectrum: Spectrum) -> bool:
 
 
 def _fast_len(n: float) -> int:
+    """Smallest FFT-friendly *even* length >= n (the DCT-I of N/2 + 1 points has period N)."""
     n = int(min(max(math.ceil(n), FFT_MIN), 1 << 40))
-    return sfft.next_fast_len(n + (n % 2), real=True)
+    m = sfft.next_fast_len(n, real=True)
+    while m % 2:
+        m = sfft.next_fast_len(m + 1, real=True)
+    return m
 
 
 class LatticeAutocovariance:
@@ -125,23 +130,23 @@ class LatticeAutocovariance:
         self._f_a = float(self._breaks[0]) if self._breaks is not None else 0.0
         self._f_b = f_max
         target = tol * self.variance
-        n = _fast_len(FFT_MIN)
-        best = None
         width = self._f_b - self._f_a              # a narrow band: at least 64 grid cells in it
         n = _fast_len(max(FFT_MIN, min(64.0 / (width * self.step), 2.0 * FFT_MAX)))
+        best = None
+        # the bound needs only the PSD and variance on the grid: sizes are tried without their
+        # DCT, which is done once for the size kept
         for _ in range(6):
             if n > FFT_MAX:
                 break
-            err = self._build(n)
+            err = self._grid(n)
             if best is None or err < best[1]:
                 best = (n, err)
             if err <= target or n >= FFT_MAX:
                 break
-            # the bound falls ~ δf² (smooth pieces and kinks): aim 30 % below the target
-            grow = math.sqrt(err / (0.7 * target))
             if n * math.sqrt(err / (ACF_TOL_MAX * self.variance)) > 4 * FFT_MAX:
                 break                             # hopeless (too wide a band): no long FFTs
-            nxt = _fast_len(n * min(max(grow, 1.5), 64.0))
+            # the bound falls ~ δf² (smooth pieces and kinks): aim 30 % below the target
+            nxt = _fast_len(n * max(math.sqrt(err / (0.7 * target)), 1.5))
             if nxt > FFT_TARGET_MAX:
                 # accept a looser bound (<= ACF_TOL_MAX) rather than a longer FFT
                 if err <= ACF_TOL_MAX * self.variance:
@@ -156,12 +161,13 @@ class LatticeAutocovariance:
             self._spec = None
             return
         if best[0] != self.fft_length:
-            self._build(best[0])
+            self._grid(best[0])
+        self._transform()
         self.method = "fft"
 
     # -- construction -------------------------------------------------------------------------
-    def _build(self, n: int) -> float:
-        """Grid of FFT length ``n``: tables for the lags, returns the error bound [µrad²]."""
+    def _grid(self, n: int) -> float:
+        """Grid of FFT length ``n`` (nodes, edge pieces), returns its error bound [µrad²]."""
         sp, step = self.spectrum, self.step
         df = 1.0 / (n * step)
         f_a, f_b = self._f_a, self._f_b
@@ -174,12 +180,9 @@ class LatticeAutocovariance:
         sj = np.asarray(sp.psd(fj), float)
         s_a = float(sp.psd(np.nextafter(f_a, math.inf) if f_a > 0 else 0.0))
         s_b = float(sp.psd(np.nextafter(f_b, -math.inf)))
-        if jb >= n // 2:
+        if n % 2 or jb >= n // 2:
             return math.inf                       # q = 1/(f_max Δ) <= 2: no room (never for q > 2)
-        # Σ_j x_j cos(2π jk/N), k = 0 … N/2, is half the DCT-I of x_0 … x_{N/2} (x_0 = 0 here)
-        x = np.zeros(n // 2 + 1)
-        x[ja + 1:jb] = sj[1:-1]
-        self._spec = 0.5 * sfft.dct(x, type=1)
+        self._nodes = (ja, jb, sj)
         self.fft_length = n
         self._df = df
         self._edges = (np.array([f_a, fj[0], fj[-1] - df, fj[-1]]),
@@ -194,6 +197,14 @@ class LatticeAutocovariance:
         self.error += 64.0 * np.finfo(float).eps * self.variance * math.log2(n) \
             + 4.0 * np.finfo(float).eps * self.variance * node_f.size
         return self.error
+
+    def _transform(self) -> None:
+        # Σ_j x_j cos(2π jk/N), k = 0 … N/2, is half the DCT-I of x_0 … x_{N/2} (x_0 = 0 here)
+        ja, jb, sj = self._nodes
+        x = np.zeros(self.fft_length // 2 + 1)
+        x[ja + 1:jb] = sj[1:-1]
+        self._spec = 0.5 * sfft.dct(x, type=1)
+        del self._nodes
 
     def _bound(self, node_f: np.ndarray, node_s: np.ndarray) -> float:
         """``∫|S̃ − S₁|`` bounded on the smooth pieces (module docstring)."""

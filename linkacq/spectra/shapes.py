@@ -224,11 +224,17 @@ class PowerLaw(Spectrum):
         return _out(flat + law)
 
     def _pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        # built once (the Monte Carlo plan's step search asks for C at one lag ~200 times)
+        cached = self.__dict__.get("_pieces_cache")
+        if cached is not None:
+            return cached
         a, b, sa, sb = _geometric_pieces(self._f_low, self._f_high, self._s_low, -self._exp,
                                          LINEAR_RTOL)
         flat = np.array([self._s_low])
-        return (np.concatenate([[0.0], a]), np.concatenate([[self._f_low], b]),
-                np.concatenate([flat, sa]), np.concatenate([flat, sb]))
+        out = (np.concatenate([[0.0], a]), np.concatenate([[self._f_low], b]),
+               np.concatenate([flat, sa]), np.concatenate([flat, sb]))
+        self.__dict__["_pieces_cache"] = out
+        return out
 
     def _smooth_breaks(self) -> np.ndarray:
         """Support start, corner and end [Hz]: between them S₁ is flat or one power law (convex
