@@ -443,9 +443,17 @@ class Plan:
         """Bound [σ²] on the covariance error of the sampled jitter at any two sample times of
         a trial (issue 14), as met so far in this process: 0.0 while every path samples
         exactly.  LIM: its window-mean sampler's bound (:class:`linkacq.lim_sampling.LimSampler`;
-        0 for the OU chain and the Cholesky paths); other models: 0.0 (exact paths)."""
-        if self.spectrum is None or self.model != "lim":
+        0 for the OU chain and the Cholesky paths).  HSM / NLPM: the jitter sampler's bound
+        (``noise.JitterSampler.covariance_error``) where the band-limited jitter goes through
+        the circulant embedding (power laws, tables, sums); 0.0 on the exact paths (OU, the
+        BLWGN Nyquist lattice: their interpolation kernel's 1e-9 tolerance is not counted)."""
+        if self.spectrum is None:
             return 0.0
+        if self.model != "lim":
+            js = self.sampler
+            if js is None or not js.has_band or js.nyquist_lattice:
+                return 0.0
+            return float(js.covariance_error)
         lim = self.lim_sampler
         return 0.0 if lim is None else float(lim.covariance_error)
 
