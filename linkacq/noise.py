@@ -105,9 +105,11 @@ from .spectra.lattice import split_low_jump
 NYQUIST_PAD = 8
 NYQUIST_TAIL_TOL = 1e-14
 #: Largest circulant of the slow part's lattice (a jump at the low end of the support, see
-#: :func:`linkacq.spectra.lattice.split_low_jump`), in lattice spans: its lattice is ~100×
-#: coarser than the fast part's, so a long circulant (small leakage of the jump) is cheap.
-SLOW_EMBEDDING_FACTOR = 128
+#: :func:`linkacq.spectra.lattice.split_low_jump`), in lattice spans: its lattice is 10–100×
+#: coarser than the fast part's, so a longer circulant (less leakage of the jump) is cheap; 32
+#: (measured: M1/M2 table cells' covariance_error 4–6e-4 σ²; 128: 2–5e-4 σ² for ~1.5× the
+#: normals per trial, which dominate the sampler's cost).
+SLOW_EMBEDDING_FACTOR = 32
 
 __all__ = [
     "timmer_koenig",
