@@ -65,6 +65,16 @@ are sampled independently and summed, which is exact for a sum of independent pr
   BLWGN 0.25 Hz, 5.0e-6 at ``16 n_c`` for twice the lattice work; see the tests
   and ``benchmarks/bench_noise.py``).
 
+  Lattice autocovariance.  ``c_k = C(kΔ)`` of numerical spectra (power laws, tables) comes from
+  :mod:`linkacq.spectra.lattice`: one DCT of the piecewise-linear interpolant of the PSD on a
+  uniform frequency grid, exact for the interpolant, with a proven bound ``∫|S̃ − S|`` (target
+  1e-5 σ²) recorded as :attr:`JitterSampler.autocovariance_error`.  A table whose support starts
+  with a jump (first row above 0 Hz) is split (``split_low_jump``): the jump goes to a slow part
+  sampled on its own coarse lattice (a child sampler, circulant up to
+  ``SLOW_EMBEDDING_FACTOR`` spans) at this lattice's points and added before the interpolation;
+  the fast rest starts at ~0 and embeds with little leakage.  :attr:`JitterSampler.covariance_error`
+  sums every bound (interpolation, embedding, autocovariance, slow part) in units of σ².
+
   BLWGN (all band-limited components flat up to one ``f_c``, and ``Δ = Δ_N/p`` with the
   Nyquist step ``Δ_N = 1/(2 f_c)``, ``p >= 2`` an integer; q = 4 gives p = 2) needs no
   embedding at all: its Nyquist samples ``ξ_i = x(iΔ_N)`` are i.i.d. N(0, σ²) (zeros of the

@@ -24,6 +24,8 @@ Shapes
 autocovariance is computed by an exact (Filon-type) cosine integration of a piecewise-linear
 approximation of the PSD whose pointwise relative error is below ``1e-6``, so that
 ``|C_num(τ) − C(τ)| < 1e-6·C(0)`` for *every* τ (the error bound does not grow with τ).
+At the lags ``kΔ`` of a lattice, :mod:`linkacq.spectra.lattice` computes the same by one DCT
+with its own computed bound (the jitter sampler's embedding needs ~10⁵ lags).
 """
 
 from __future__ import annotations
