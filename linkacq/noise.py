@@ -805,6 +805,13 @@ class JitterSampler:
         return self._band_cov is not None
 
     @property
+    def slow_parts(self) -> Tuple["JitterSampler", ...]:
+        """Samplers of the slow parts (a jump at the low end of a numerical component's
+        support, :func:`linkacq.spectra.lattice.split_low_jump`), each on its own coarse
+        lattice, added at this sampler's lattice points."""
+        return tuple(self._children)
+
+    @property
     def nyquist_lattice(self) -> bool:
         """Whether the band-limited part is drawn on the exact BLWGN Nyquist lattice."""
         return self._nyq is not None

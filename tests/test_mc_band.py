@@ -7,7 +7,8 @@ import math
 
 import pytest
 
-from linkacq import montecarlo as mc
+from linkacq import mc
+from linkacq.mc import plan as mc_plan
 from linkacq import noise, reference
 from linkacq.scenario import Scenario
 from linkacq.spectra import lattice
@@ -43,9 +44,9 @@ def _agree(a, b):
 @pytest.mark.parametrize("name", list(CASES))
 def test_band_engine_agrees_with_reference(name):
     sc = Scenario(**SMALL, **CASES[name])
-    js = mc._plan(sc).sampler
+    js = mc.plan_for(sc).sampler
     assert js.lag_table.methods == ["fft"] and js.covariance_error <= 1e-3
-    assert bool(js._children) is (name == "nlpm-2dof-table")
+    assert bool(js.slow_parts) is (name == "nlpm-2dof-table")
     n = 1500
     fast = mc.run(sc, 3 * n, 11, executor="serial")
     ref = reference.run_reference(sc, n, 12)
@@ -60,12 +61,12 @@ def test_fft_lags_and_split_agree_with_the_old_path(monkeypatch):
     sc = Scenario(**SMALL, **CASES["nlpm-2dof-table"])
     n = 4000
     new = mc.run(sc, n, 21, executor="serial")
-    mc._plan_cached.cache_clear()
+    mc_plan.plan_cache.cache_clear()
     monkeypatch.setattr(lattice, "FFT_MAX", 0)              # -> the spectrum's Filon sum
     monkeypatch.setattr(noise, "split_low_jump", lambda c: None)
-    js = mc._plan(sc).sampler
-    assert js.lag_table.methods == ["filon"] and not js._children
+    js = mc.plan_for(sc).sampler
+    assert js.lag_table.methods == ["filon"] and not js.slow_parts
     old = mc.run(sc, n, 22, executor="serial")
-    mc._plan_cached.cache_clear()
+    mc_plan.plan_cache.cache_clear()
     ok, why = _agree(new, old)
     assert ok, why

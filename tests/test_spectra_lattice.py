@@ -227,7 +227,7 @@ def test_sampler_with_a_slow_part_realises_the_covariance(sp, hint, gap):
     together realise C(τ) within the reported bound, over blocks far apart; the bound is
     the issue's (<= 1e-3 σ²) and smaller than without the split."""
     js = noise.JitterSampler(sp, dt_hint=hint)
-    assert len(js._children) == 1 and js._children[0].step > 10 * js.step
+    assert len(js.slow_parts) == 1 and js.slow_parts[0].step > 10 * js.step
     t = np.concatenate([np.arange(20) * hint, gap + np.arange(20) * hint])
     got = js.implied_covariance(t)
     want = np.asarray(sp.autocovariance(t[:, None] - t[None, :]))

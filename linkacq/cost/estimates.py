@@ -297,7 +297,7 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
             # per row: a complex FFT of M ≈ 4–8 lattice spans for two rows, M normals, the
             # scaling and the interpolation; the rows of a block average the mean span
             trial_work += axes * _WORK_EMBED_POINT * lat_mean
-            for child in sampler._children:
+            for child in sampler.slow_parts:
                 # a slow part (noise.JitterSampler, spectra.lattice.split_low_jump): its coarse
                 # lattice (circulant up to SLOW_EMBEDDING_FACTOR spans) and its interpolation
                 # onto every fine lattice point
@@ -309,7 +309,7 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
         if embed and plan.spectrum is not None:
             # the embedding's autocovariance at up to (factor/2)·lattice-span lags, once per
             # process (cached across sizes), counted as if per trial.  Numerical spectra take
-            # one DCT of the PSD on a uniform grid (spectra.lattice: ~30 units per lag plus the
+            # one DCT of the PSD on a uniform grid (spectra.lattice: ~10 units per lag plus the
             # set-up) unless their band is too wide for it; then each lag is one sum over the
             # ACF's pieces, half a unit per piece-lag: measured 6–15 ns each (M1 power law 1 s
             # for 1.6e8; 1,000- and 5,000-row tables 0.6 s for 4.1e7 and 11.6 s for 1.0e9)
