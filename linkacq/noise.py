@@ -108,7 +108,7 @@ from scipy import fft as sfft
 from scipy import special
 
 from .spectra import BLWGN, Lorentzian, PowerLaw, Spectrum, SumSpectrum, TabulatedSpectrum
-from .spectra.lattice import split_low_jump
+from .spectra.lattice import split_low_jump, split_window_mean
 
 #: Nyquist construction (BLWGN): sources drawn beyond each end of a row's lattice span
 #: [Nyquist steps], and the largest neglected variance of the tail sources beyond them [σ²].
@@ -362,7 +362,7 @@ class JitterSampler:
         self._children: List["JitterSampler"] = []
         slow: List[Spectrum] = []
         for i, c in enumerate(band):
-            parts = split_low_jump(c)
+            parts = split_low_jump(c) or split_window_mean(c)
             if parts is not None:
                 slow.append(parts[0])
                 band[i] = parts[1]

@@ -256,3 +256,23 @@ def test_random_tables_and_steps_stay_within_the_bound(seed):
     k = np.unique(np.concatenate([np.arange(0, 200), rng.integers(0, 10**6, 200)]))
     err = np.max(np.abs(acf(k) - np.asarray(sp.autocovariance(k * step))))
     assert err <= acf.error + LINEAR_RTOL * float(sp.variance()), (acf.method, acf.fft_length)
+
+
+def test_window_mean_spectrum_of_a_table_is_split_and_realises_its_covariance():
+    """The LIM's window means (S₁ sinc²(fT), linkacq.spectra.WindowMeanSpectrum) of a table
+    starting with a jump: split like the table, and the sampler's covariance at window starts
+    is window_mean_covariance within the reported bound (+ the Filon paths' ~2e-6 σ²)."""
+    from linkacq.spectra import WindowMeanSpectrum
+    from linkacq.spectra.lattice import split_window_mean
+
+    base = _resonance_table(120)
+    sp = WindowMeanSpectrum(base, 1.0)
+    slow, fast = split_window_mean(sp)
+    f = np.geomspace(0.01, 1.0, 50_001)
+    np.testing.assert_allclose(slow.psd(f) + fast.psd(f), sp.psd(f), rtol=1e-12, atol=1e-15)
+    js = noise.JitterSampler(sp, dt_hint=0.5)
+    assert len(js.slow_parts) == 1 and js.covariance_error <= 1e-3
+    t = np.concatenate([np.arange(12) * 0.5, 300.0 + np.arange(12) * 0.5])
+    got = js.implied_covariance(t)
+    want = noise.window_mean_covariance(base, 1.0, t[:, None] - t[None, :])
+    assert np.max(np.abs(got - want)) / js.variance <= js.covariance_error + 4 * LINEAR_RTOL

@@ -396,8 +396,48 @@ class RemainderSpectrum(Spectrum):
     def _smooth_breaks(self) -> np.ndarray:
         return np.union1d(self.full._smooth_breaks(), self.slow._f)
 
+    def _pieces(self):
+        """The full spectrum's linear pieces refined at the slow part's nodes, minus it
+        (clipped at 0: within the full pieces' own 1e-6 relative accuracy)."""
+        cached = self.__dict__.get("_pieces_cache")
+        if cached is not None:
+            return cached
+        a, b, sa, sb = self.full._pieces()
+        cut = self.slow._f
+        nodes = np.union1d(np.union1d(a, b), cut[(cut > a[0]) & (cut < b[-1])])
+        lo, hi = nodes[:-1], nodes[1:]
+        k = np.searchsorted(a, 0.5 * (lo + hi), side="right") - 1
+        ok = (k >= 0) & (0.5 * (lo + hi) < b[np.maximum(k, 0)])
+        lo, hi, k = lo[ok], hi[ok], k[ok]
+        slope = (sb[k] - sa[k]) / (b[k] - a[k])
+        mid = 0.5 * (lo + hi)
+        # the slow part on this sub-piece: linear (its nodes are among the cuts), one-sided ends
+        s_lo = np.interp(lo, self.slow._f, self.slow._s) * (lo >= cut[0]) * (lo < cut[-1])
+        s_hi = np.interp(hi, self.slow._f, self.slow._s) * (hi > cut[0]) * (hi <= cut[-1])
+        s_lo = np.where((mid > cut[0]) & (mid < cut[-1]), s_lo, 0.0)
+        s_hi = np.where((mid > cut[0]) & (mid < cut[-1]), s_hi, 0.0)
+        out = (lo, hi, np.maximum(sa[k] + slope * (lo - a[k]) - s_lo, 0.0),
+               np.maximum(sa[k] + slope * (hi - a[k]) - s_hi, 0.0))
+        self.__dict__["_pieces_cache"] = out
+        return out
+
     def _params(self):
         return {"full": self.full.to_dict(), "slow": self.slow.to_dict()}
+
+
+def split_window_mean(spectrum: Spectrum):
+    """:func:`split_low_jump` for the LIM's window-mean spectrum ``S₁ sinc²(fT)``
+    (:class:`~linkacq.spectra.window.WindowMeanSpectrum`): the base is split and each part
+    filtered, ``(S_slow sinc², S_fast sinc²)``, or ``None``."""
+    from .window import WindowMeanSpectrum
+
+    if not isinstance(spectrum, WindowMeanSpectrum):
+        return None
+    parts = split_low_jump(spectrum.base)
+    if parts is None:
+        return None
+    return (WindowMeanSpectrum(parts[0], spectrum.window),
+            WindowMeanSpectrum(parts[1], spectrum.window))
 
 
 def split_low_jump(spectrum: Spectrum):
