@@ -41,7 +41,10 @@ __all__ = ["STREAM_VERSION", "run", "simulate_block", "simulate_inside"]
 #:    windows per trial keeps the Cholesky and its stream).
 #: 6: NLPM with one OU (Lorentzian) component by bridge refinement (mc.nlpm_tree); NLPM with
 #:    BLWGN and T_int shorter than the lattice step on a finer lattice, screened (mc.nlpm_lattice).
-STREAM_VERSION = 6
+#: 7: band-limited numerical spectra whose support starts with a jump (tables not starting at
+#:    0 Hz): the jump is sampled as a slow part on its own coarse lattice (noise.JitterSampler,
+#:    spectra.lattice.split_low_jump / split_window_mean), for every model.
+STREAM_VERSION = 7
 
 
 def simulate_inside(plan: Plan, p0, u, rng):
