@@ -65,6 +65,16 @@ are sampled independently and summed, which is exact for a sum of independent pr
   BLWGN 0.25 Hz, 5.0e-6 at ``16 n_c`` for twice the lattice work; see the tests
   and ``benchmarks/bench_noise.py``).
 
+  Lattice autocovariance.  ``c_k = C(kΔ)`` of numerical spectra (power laws, tables) comes from
+  :mod:`linkacq.spectra.lattice`: one DCT of the piecewise-linear interpolant of the PSD on a
+  uniform frequency grid, exact for the interpolant, with a proven bound ``∫|S̃ − S|`` (target
+  1e-5 σ²) recorded as :attr:`JitterSampler.autocovariance_error`.  A table whose support starts
+  with a jump (first row above 0 Hz) is split (``split_low_jump``): the jump goes to a slow part
+  sampled on its own coarse lattice (a child sampler, circulant up to
+  ``SLOW_EMBEDDING_FACTOR`` spans) at this lattice's points and added before the interpolation;
+  the fast rest starts at ~0 and embeds with little leakage.  :attr:`JitterSampler.covariance_error`
+  sums every bound (interpolation, embedding, autocovariance, slow part) in units of σ².
+
   BLWGN (all band-limited components flat up to one ``f_c``, and ``Δ = Δ_N/p`` with the
   Nyquist step ``Δ_N = 1/(2 f_c)``, ``p >= 2`` an integer; q = 4 gives p = 2) needs no
   embedding at all: its Nyquist samples ``ξ_i = x(iΔ_N)`` are i.i.d. N(0, σ²) (zeros of the
@@ -98,11 +108,18 @@ from scipy import fft as sfft
 from scipy import special
 
 from .spectra import BLWGN, Lorentzian, PowerLaw, Spectrum, SumSpectrum, TabulatedSpectrum
+from .spectra.lattice import split_low_jump, split_window_mean
 
 #: Nyquist construction (BLWGN): sources drawn beyond each end of a row's lattice span
 #: [Nyquist steps], and the largest neglected variance of the tail sources beyond them [σ²].
 NYQUIST_PAD = 8
 NYQUIST_TAIL_TOL = 1e-14
+#: Largest circulant of the slow part's lattice (a jump at the low end of the support, see
+#: :func:`linkacq.spectra.lattice.split_low_jump`), in lattice spans: its lattice is 10–100×
+#: coarser than the fast part's, so a longer circulant (less leakage of the jump) is cheap; 32
+#: (measured: M1/M2 table cells' covariance_error 4–6e-4 σ²; 128: 2–5e-4 σ² for ~1.5× the
+#: normals per trial, which dominate the sampler's cost).
+SLOW_EMBEDDING_FACTOR = 32
 
 __all__ = [
     "timmer_koenig",
@@ -340,7 +357,17 @@ class JitterSampler:
                     f"cannot sample {type(c).__name__} exactly: its spectrum never vanishes "
                     "(f_max = inf) and it is not a Lorentzian (Ornstein–Uhlenbeck); give it an "
                     "upper cut-off frequency")
-        self.variance = float(sum(s * s for s, _ in self._ou) + sum(float(c.variance()) for c in band))
+        # a jump at the low end of a numerical component's support goes to a slow part on a
+        # coarse lattice of its own (spectra.lattice.split_low_jump: embedding error ~1e-3 -> ~1e-6)
+        self._children: List["JitterSampler"] = []
+        slow: List[Spectrum] = []
+        for i, c in enumerate(band):
+            parts = split_low_jump(c) or split_window_mean(c)
+            if parts is not None:
+                slow.append(parts[0])
+                band[i] = parts[1]
+        self.variance = float(sum(s * s for s, _ in self._ou) + sum(float(c.variance()) for c in band)
+                              + sum(float(c.variance()) for c in slow))
         self.embedding_error = 0.0
         self._embeddings: Dict[int, Tuple[np.ndarray, float]] = {}
         # autocovariance at lags k·step, k = 0, 1, …: shared by every embedding size (a
@@ -372,6 +399,14 @@ class JitterSampler:
                 self._grid_phases = max(1, int(round(step / dt_hint))) if dt_hint < step else 1
                 self._grid_unit = step / self._grid_phases
             self._band_cov = _SumCovariance(band)
+            self._band_parts = band
+            if slow:
+                # the slow part is sampled on its own coarse lattice at this lattice's points
+                # (commensurate: dt_hint = Δ) and added to them before the interpolation
+                self._children.append(JitterSampler(
+                    slow[0] if len(slow) == 1 else SumSpectrum(slow), step, tol,
+                    oversampling=q, embedding_tol=embedding_tol,
+                    max_embedding_factor=SLOW_EMBEDDING_FACTOR))
             band_frac = f_max * step                      # passband edge in cycles/step (<1/2)
             self._beta_coef = math.pi * (1.0 - 2.0 * band_frac)
             for k in range(4, 65):
@@ -391,11 +426,12 @@ class JitterSampler:
         if n_c in self._embeddings:
             return self._embeddings[n_c]
         m = _even_fast_len(max(4 * n_c, 1024))
+        best = None
         while True:
             k = np.arange(m // 2 + 1)
             lag_c = self._lag_cov
             if lag_c.size < k.size:                       # lags are prefixes: extend only
-                lag_c = np.concatenate([lag_c, self._band_cov(k[lag_c.size:] * self.step)])
+                lag_c = np.concatenate([lag_c, self.lag_autocovariance(k[lag_c.size:])])
                 self._lag_cov = lag_c
             c = lag_c[:k.size]
             x = np.clip((k - (n_c - 1)) / max(m // 2 - (n_c - 1), 1), 0.0, 1.0)
@@ -406,13 +442,57 @@ class JitterSampler:
             wt[0] = wt[-1] = 1.0
             total = float(np.sum(wt * np.abs(lam)))
             neg = float(-np.sum(wt * np.minimum(lam, 0.0))) / total if total > 0 else 0.0
+            # the leakage is not monotone in M where the spectrum has a soft step (a ramp the
+            # taper's kernel starts to resolve): keep the best size tried
+            if best is None or neg < best[0]:
+                best = (neg, lam, m)
             if neg <= self.embedding_tol or 2 * m > max(self.max_embedding_factor * n_c, 4096):
                 break
             m = _even_fast_len(2 * m)
+        neg, lam, m = best
         full = np.concatenate([lam, lam[-2:0:-1]])
         out = (np.sqrt(np.maximum(full, 0.0) / m), neg)
         self._embeddings[n_c] = out
         return out
+
+    # -- lattice autocovariance (band "band", issue 14) ----------------------------------------
+    @functools.cached_property
+    def lag_table(self):
+        """:class:`~linkacq.spectra.lattice.SumLatticeAutocovariance` of the band-limited
+        components at the lattice lags ``kΔ``: closed forms where they exist, else one FFT of
+        the piecewise-linear interpolant of the PSD (error bound ``lag_table.error`` [µrad²])."""
+        from .spectra.lattice import SumLatticeAutocovariance
+
+        if self._band_cov is None:
+            return None
+        return SumLatticeAutocovariance(self._band_parts, self.step)
+
+    def lag_autocovariance(self, k: Any) -> np.ndarray:
+        """Autocovariance [µrad²] of the band-limited part at lags ``kΔ`` (integer ``k``)."""
+        return self.lag_table(k)
+
+    @property
+    def autocovariance_error(self) -> float:
+        """Bound on the error of the lattice autocovariance [σ²] (0 for closed forms)."""
+        if self._band_cov is None or not self.variance > 0:
+            return 0.0
+        return self.lag_table.error / self.variance
+
+    @property
+    def covariance_error(self) -> float:
+        """Bound on ``|Cov_sampled(s, t) − C(s − t)|`` at any two sample times [σ², per-axis
+        variance]: ``(interpolation_error + L² embedding_error) σ²_band/σ² + L² autocovariance_error``
+        (``L`` = ``lebesgue_constant``).  0 without band-limited part (OU components are exact).
+        ``embedding_error`` is the largest met so far (it depends on the rows' lattice spans)."""
+        if self._band_cov is None or not self.variance > 0:
+            return 0.0
+        slow = sum(ch.variance for ch in self._children)
+        fast = float(sum(float(c.variance()) for c in self._band_parts))
+        lam2 = self.lebesgue_constant ** 2
+        # the slow part's lattice values (its own bound) enter the interpolation like the rest
+        return float((self.interpolation_error * (fast + slow) + lam2 * self.embedding_error * fast
+                      + lam2 * sum(ch.covariance_error * ch.variance for ch in self._children))
+                     / self.variance + lam2 * self.autocovariance_error)
 
     # -- BLWGN: i.i.d. Nyquist samples, sinc-interpolated to the lattice ----------------------
     def _nyquist_setup(self, band: List[Spectrum], step: float) -> Dict[str, Any] | None:
@@ -581,11 +661,20 @@ class JitterSampler:
         base = j0 - lo
         # + 1: room for the polyphase path's window of 2K + 1 values (round-off of floor)
         need = base[:, -1] + k_half + 2
+        grid = self._grid_rows(t, s)
+        if grid is not None:
+            # the polyphase path places the last sample by the grid index, not by floor(s):
+            # where round-off puts s just below a lattice point (807.9999999999999) its window
+            # reaches one lattice point further than floor(s) says (an IndexError before)
+            g_on, n_ph = grid
+            i_last = np.rint((t[g_on, -1] - t[g_on, 0]) / self._grid_unit).astype(np.int64)
+            shift = (u[g_on, 0] + (i_last % n_ph) / n_ph >= 1.0).astype(np.int64)
+            need[g_on] = np.maximum(need[g_on], base[g_on, 0] + i_last // n_ph + shift
+                                    + k_half + 2)
         # each row gets a lattice of its own span (bucketed: few distinct cached embeddings);
         # padding every row to the longest span of the call doubled the lattice work of the
         # Monte Carlo, whose spans range from ~10 to ~40 track periods
         sizes = np.array([_bucket(x) for x in need]) if need.size < 64 else _bucket_array(need)
-        grid = self._grid_rows(t, s)
         out = np.empty_like(t)
         fft_s = 0.0
         t_start = _time.perf_counter()
@@ -593,6 +682,8 @@ class JitterSampler:
             rows = np.flatnonzero(sizes == n_c)
             t0 = _time.perf_counter()
             coarse = self._coarse(rows.size, int(n_c), rng)
+            for child in self._children:                  # + the slow part at the lattice points
+                coarse += child.sample((lo[rows] + np.arange(int(n_c))) * self.step, rng)
             fft_s += _time.perf_counter() - t0
             on = np.zeros(rows.size, bool) if grid is None else grid[0][rows]
             if not on.all():
@@ -705,13 +796,20 @@ class JitterSampler:
     def lattice_only(self) -> bool:
         """Whether the process is band-limited only (no OU part): then :meth:`lattice_flat`
         and :meth:`kernel_weights` reproduce :meth:`sample` exactly."""
-        return self._band_cov is not None and not self._ou
+        return self._band_cov is not None and not self._ou and not self._children
 
     # (public views of the decomposition, read by linkacq.mc: issue 14 "Structure")
     @property
     def has_band(self) -> bool:
         """Whether the process has a band-limited (non-OU) part."""
         return self._band_cov is not None
+
+    @property
+    def slow_parts(self) -> Tuple["JitterSampler", ...]:
+        """Samplers of the slow parts (a jump at the low end of a numerical component's
+        support, :func:`linkacq.spectra.lattice.split_low_jump`), each on its own coarse
+        lattice, added at this sampler's lattice points."""
+        return tuple(self._children)
 
     @property
     def nyquist_lattice(self) -> bool:
@@ -882,6 +980,8 @@ class JitterSampler:
             self.embedding_error = max(self.embedding_error, neg)
             lag_cov = sfft.ifft(amp ** 2 * amp.size).real[:n_c]      # realised c_k after clipping
             toep = lag_cov[np.abs(np.arange(n_c)[:, None] - np.arange(n_c)[None, :])]
+            for child in self._children:
+                toep = toep + child.implied_covariance((lo + np.arange(n_c)) * self.step)
         taps = np.arange(-k_half + 1, k_half + 1)
         idx = (j0 - lo)[:, None] + taps[None, :]
         wts = _kernel(s[:, None] - (j0[:, None] + taps[None, :]), k_half, self._beta)
