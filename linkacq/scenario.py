@@ -517,6 +517,9 @@ def parse_spec(spec: dict | str) -> dict:
         except RecursionError:
             raise ScenarioError("scenario JSON is nested too deeply: expected an object "
                                 "{name: value} of numbers, strings and [f, PSD] pairs") from None
+        except ValueError as exc:  # e.g. an integer of more digits than Python converts
+            raise ScenarioError(f"scenario JSON has a value that cannot be read: "
+                                f"{str(exc).split(';')[0]}") from None
     if not isinstance(spec, dict):
         raise ScenarioError("a scenario spec must be a JSON object {name: value}")
     spec = dict(spec)

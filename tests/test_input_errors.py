@@ -21,6 +21,7 @@ FILES = {
     "table_bool.json": '{"psd_shape": "table", "psd_table": [[1, true], [2, 3]]}',
     "deep.json": "[" * 100_000 + "]" * 100_000,
     "deep_table.json": '{"psd_shape": "table", "psd_table": ' + "[" * 5000 + "]" * 5000 + "}",
+    "huge_int.json": '{"sigma_uc": ' + "9" * 5000 + "}",
     "big.csv": "0.01, 1e308\n1, 1e308\n",
     "tiny_f.csv": "1e-300, 1\n2e-300, 1\n",
     "ok.csv": "0.0, 100.0\n0.05, 100.0\n",
@@ -35,6 +36,9 @@ ERRORS = [
     ("binary", ["scales", "--scenario", "{binary.json}"], ["--scenario", "not a UTF-8 text file"]),
     ("deep", ["scales", "--scenario", "{deep.json}"], ["nested too deeply"]),
     ("deep_table", ["scales", "--scenario", "{deep_table.json}"], ["nested too deeply"]),
+    # an integer past Python's digit limit (a traceback from json.loads before)
+    ("huge_int", ["mc", "--scenario", "{huge_int.json}", "--trials", "10"],
+     ["--scenario", "cannot be read", "5000 digits"]),
     ("big_psd", ["scales", "--psd-file", "{big.csv}"], ["psd[0] = 1e+308", "overflows"]),
     ("tiny_f", ["scales", "--psd-file", "{tiny_f.csv}"], ["f[0] = 1e-300 Hz", "[1e-09, 1e+09] Hz"]),
     ("missing_comma", ["scales", "--psd-file", "{missing,with,commas.csv}"], ["file not found"]),
