@@ -32,6 +32,7 @@ import scipy.fft as sfft
 
 from linkacq import mc, runtime
 from linkacq import noise
+from linkacq.noise.sampler import bucket_array
 from linkacq.scenario import preset
 
 from bench_mc import BENCHMARKS
@@ -61,7 +62,7 @@ def groups(js, calls):
     """(rows, n_c) of every group the sampler draws (one row length each)."""
     out = []
     for n in calls:
-        sizes = noise._bucket_array(n)
+        sizes = bucket_array(n)
         for n_c in np.unique(sizes):
             out.append((int(np.count_nonzero(sizes == n_c)), int(n_c)))
     return out
@@ -80,12 +81,12 @@ def replay(js, calls, reps=2):
             js.lattice_flat(n, rng)
         t_lat += time.process_time() - t
         for rows, n_c in groups(js, calls):
-            n, length, _, tails = js._nyquist_plan(n_c)
-            n_src = n + 2 * js._nyq["pad"] + 1
+            n, length, _, tails = js._nyq.plan(n_c)
+            n_src = n + 2 * js._nyq.pad + 1
             t = time.process_time()
             z = rng.standard_normal((rows, n_src + tails.shape[1]))
             t_norm += time.process_time() - t
-            chunk = max(1, (1 << 17) // length)        # rows per pass, as _coarse_nyquist
+            chunk = max(1, (1 << 17) // length)        # rows per pass, as NyquistLattice.sample
             t = time.process_time()
             for a in range(0, rows, chunk):
                 blk = z[a:a + chunk, :n_src]
@@ -107,7 +108,7 @@ def main():
         per_trial, calls = recorded_requests(sc, args.trials)
         js = mc.plan_for(sc).sampler
         lat, norm, fft = (x / args.trials for x in replay(js, calls))
-        sources = np.mean([js._nyquist_plan(int(b))[0] for n in calls for b in noise._bucket_array(n)])
+        sources = np.mean([js._nyq.plan(int(b))[0] for n in calls for b in bucket_array(n)])
         rest = per_trial - lat
         rows[factor] = dict(trial=per_trial, lat=lat, norm=norm, fft=fft, rest=rest)
         print(f"BM1 σ_uc × {factor}: {per_trial * 1e6:6.1f} µs CPU/trial = lattice {lat * 1e6:6.1f} "

@@ -158,8 +158,9 @@ def test_analytic_modules_stay_small():
     assert len(sizes) >= 8 and max(sizes.values()) <= 600, sizes
 
 
-#: Modules still over the size limit, each with the issue that restructures it.
-LARGE_MODULES = {"linkacq/noise.py": "issue 14 (split along its samplers)"}
+#: Modules still over the size limit, each with the issue that restructures it (none left:
+#: linkacq/noise.py became the package linkacq/noise/ in issue 14).
+LARGE_MODULES: dict[str, str] = {}
 #: "No module over ~600 lines" (issue 13 part 7): the declaration of every parameter
 #: (linkacq/scenario.py) is allowed its few lines over.
 MODULE_LINES_MAX = 650
@@ -265,3 +266,22 @@ def test_mc_package_modules_are_each_small_and_montecarlo_is_a_thin_re_export():
     for name in montecarlo.__all__:
         home = mc if hasattr(mc, name) else runtime
         assert getattr(montecarlo, name) is getattr(home, name), name
+
+
+# --- linkacq/noise.py split along its samplers (issue 14 "Structure") -------------------------
+#: The names other modules, tests and benchmarks read from linkacq.noise before the split.
+NOISE_NAMES = """timmer_koenig JitterSampler window_mean_covariance sample_window_means
+spectrum_components NYQUIST_PAD NYQUIST_TAIL_TOL SLOW_EMBEDDING_FACTOR""".split()
+
+
+def test_noise_package_keeps_its_public_names_and_modules_are_small():
+    from linkacq import noise
+
+    missing = [n for n in NOISE_NAMES if not hasattr(noise, n)]
+    assert not missing, missing
+    assert set(NOISE_NAMES[:5]) <= set(noise.__all__)
+    assert not (ROOT / "linkacq" / "noise.py").exists()
+    sizes = {p.name: len(p.read_text(encoding="utf-8").splitlines())
+             for p in (ROOT / "linkacq" / "noise").glob("*.py")}
+    assert {"sampler.py", "nyquist.py", "ou.py", "window_means.py", "lim.py"} <= set(sizes)
+    assert max(sizes.values()) <= MODULE_LINES_MAX, sizes

@@ -1,4 +1,4 @@
-"""LIM window means without a per-trial Cholesky (linkacq.lim_sampling, spectra.WindowMeanSpectrum).
+"""LIM window means without a per-trial Cholesky (linkacq.noise.lim, spectra.WindowMeanSpectrum).
 
 Statistical tolerances come from the sample sizes (likelihood-ratio test of the covariance at
 p = 1e-4; Monte Carlo counts within family-wise 95 % intervals of their difference); expected
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
-from linkacq import lim_sampling as ls
+from linkacq.noise import lim as ls
 from linkacq import mc
 from linkacq import noise
 from linkacq.scenario import Scenario

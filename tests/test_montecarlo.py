@@ -303,7 +303,7 @@ def status_kb(field):
     with open("/proc/self/status") as fh:
         return next(int(line.split()[1]) for line in fh if line.startswith(field + ":"))
 
-# the per-trial Cholesky path (linkacq.lim_sampling's default path needs no such bound)
+# the per-trial Cholesky path (linkacq.noise.lim's default path needs no such bound)
 options = mc.EngineOptions(lim_cov_bytes=int(sys.argv[1]), lim_path="cholesky")
 sc = preset("M2", model="lim", dof=1)
 with open("/proc/self/clear_refs", "w") as fh:

@@ -131,11 +131,11 @@ def test_nyquist_lattice_is_the_sinc_series(p):
     through the tail factor (its variance compared with a direct sum over 2·10^5 sources)."""
     sp = BLWGN(1.0, 0.25, sided="one")
     js = noise.JitterSampler(sp, oversampling=2 * p)
-    assert js._nyq is not None and js._nyq["p"] == p
+    assert js._nyq is not None and js._nyq.p == p
     n_c = 90
     got = js._coarse(3, n_c, np.random.default_rng(5)) / math.sqrt(js.variance)
-    n = js._nyquist_plan(n_c)[0]
-    pad, tail = js._nyq["pad"], js._nyquist_tail(p * n + 1)
+    n = js._nyq.plan(n_c)[0]
+    pad, tail = js._nyq.pad, js._nyq.tail(p * n + 1)
     rank = tail.shape[1]
     n_src = n + 2 * pad + 1
     z = np.random.default_rng(5).standard_normal((3, n_src + 2 * rank))   # the same normals

@@ -280,7 +280,7 @@ def mc_estimate(sc: Scenario, trials: int = 1000, estimator: str = "plain") -> E
             trial_work += (n ** 3 / _FLOPS_PER_UNIT
                            + 10.0 * n * n * plan.spectrum.autocovariance_cost())
         elif lim is not None:
-            # linkacq.lim_sampling: per Lorentzian part a chain over the 2n window edges
+            # linkacq.noise.lim: per Lorentzian part a chain over the 2n window edges
             # (~40 element operations each); the band-limited part is the lattice below
             trial_work += 40.0 * 2.0 * n * len(lim.ou)
             trial_bytes += 12.0 * _F8 * 2.0 * n

@@ -36,7 +36,7 @@ __all__ = ["STREAM_VERSION", "run", "simulate_block", "simulate_inside"]
 #: 3: NLPM Simpson intervals per window rounded up to the BLWGN lattice (screening applies).
 #: 4: NLPM with BLWGN on a Nyquist lattice refined p >= 2 times (T_int a multiple of its step);
 #:    HSM with BLWGN sampled on that exact lattice (step Δ_N/p <= dt).
-#: 5: LIM window means from linkacq.lim_sampling: Lorentzian parts by the (x, ∫x) chain,
+#: 5: LIM window means from linkacq.noise.lim: Lorentzian parts by the (x, ∫x) chain,
 #:    other band-limited parts by the window-filtered lattice sampler (BLWGN with <= 64
 #:    windows per trial keeps the Cholesky and its stream).
 #: 6: NLPM with one OU (Lorentzian) component by bridge refinement (mc.nlpm_tree); NLPM with

@@ -2,7 +2,7 @@
 
 For every track of a trial, the 2J windows of the passage are aligned on the nominal closest
 approach (`linkacq.mc.passages.closest_approach`); their jitter means come jointly for all
-windows of all tracks from :func:`linkacq.lim_sampling.window_means` (samples of the
+windows of all tracks from :func:`linkacq.noise.lim.window_means` (samples of the
 window-filtered process at the window starts; an exact (x, ∫x) chain for Lorentzian parts; no
 per-trial Cholesky except for BLWGN with few windows), and a window detects when the offset
 minus its mean lies within its R_d(n) (:func:`linkacq.detection.lim_detects`).  Engine option
@@ -43,9 +43,9 @@ def simulate(plan: Plan, p0, vel, theta, rng):
     if plan.spectrum is None:
         means = np.zeros_like(flat)
     elif plan.options.lim_path != "cholesky":
-        from .. import lim_sampling
+        from ..noise.lim import window_means
 
-        means = lim_sampling.window_means(plan.spectrum, t_int, flat, rng, plan.options.lim_path)
+        means = window_means(plan.spectrum, t_int, flat, rng, plan.options.lim_path)
     else:
         from .. import noise
 

@@ -61,7 +61,7 @@ HSM_BRIDGE_Z = 4.5
 #: Memory for the per-trial window-mean covariances of one LIM chunk [bytes]: the default of
 #: ``EngineOptions.lim_cov_bytes``.
 LIM_COV_BYTES = 96 * 2**20
-#: Values of ``EngineOptions.lim_path`` (``linkacq.lim_sampling.PATHS``).
+#: Values of ``EngineOptions.lim_path`` (``linkacq.noise.lim.PATHS``).
 LIM_PATHS = ("auto", "sampler", "cholesky")
 
 
@@ -103,8 +103,8 @@ class EngineOptions:
         Memory for the window-mean covariances of one LIM chunk [bytes] (>= 1; default
         :data:`LIM_COV_BYTES`); never changes a count (normals are drawn in row order).
     lim_path : str
-        How LIM window means are drawn (:data:`linkacq.lim_sampling.PATHS`): ``"auto"``
-        (default: the window-filtered process / OU chain of :mod:`linkacq.lim_sampling`, BLWGN
+        How LIM window means are drawn (:data:`linkacq.noise.lim.PATHS`): ``"auto"``
+        (default: the window-filtered process / OU chain of :mod:`linkacq.noise.lim`, BLWGN
         of few windows by its exact Cholesky), ``"sampler"`` (the lattice sampler for BLWGN
         too) or ``"cholesky"`` (the per-trial Cholesky of all window means,
         :func:`linkacq.noise.sample_window_means`: the brute-force check).
@@ -430,19 +430,19 @@ class Plan:
 
     @property
     def lim_sampler(self):
-        """The LIM's window-mean sampler (:class:`linkacq.lim_sampling.LimSampler`, cached per
+        """The LIM's window-mean sampler (:class:`linkacq.noise.lim.LimSampler`, cached per
         spectrum and T_int), or None (no jitter, another model, or ``lim_path="cholesky"``)."""
         if self.spectrum is None or self.model != "lim" or self.options.lim_path == "cholesky":
             return None
-        from .. import lim_sampling
+        from ..noise import lim
 
-        return lim_sampling.lim_sampler(self.spectrum, float(self.thresholds.integration_time))
+        return lim.lim_sampler(self.spectrum, float(self.thresholds.integration_time))
 
     @property
     def covariance_error(self) -> float:
         """Bound [σ²] on the covariance error of the sampled jitter at any two sample times of
         a trial (issue 14), as met so far in this process: 0.0 while every path samples
-        exactly.  LIM: its window-mean sampler's bound (:class:`linkacq.lim_sampling.LimSampler`;
+        exactly.  LIM: its window-mean sampler's bound (:class:`linkacq.noise.lim.LimSampler`;
         0 for the OU chain and the Cholesky paths).  HSM / NLPM: the jitter sampler's bound
         (``noise.JitterSampler.covariance_error``) where the band-limited jitter goes through
         the circulant embedding (power laws, tables, sums); 0.0 on the exact paths (OU, the

@@ -35,14 +35,16 @@ from typing import Any, List, Tuple
 
 import numpy as np
 
-from . import noise
-from .spectra import BLWGN, Lorentzian, Spectrum, SumSpectrum, window_mean_spectrum
+from ..spectra import BLWGN, Lorentzian, Spectrum, SumSpectrum, window_mean_spectrum
+from .common import exp_residual, positive, spectrum_components
+from .sampler import JitterSampler
+from .window_means import sample_window_means
 
 __all__ = ["PATHS", "LimSampler", "lim_sampler", "ou_step_moments", "ou_window_means", "window_means"]
 
 #: Most windows per trial for which band-limited parts with a closed-form window covariance
-#: (BLWGN) keep the exact per-trial Cholesky (``noise.sample_window_means``).  Its cost, n³/3
-#: flops and n² closed-form lags, does not grow with the trial's time span, the lattice
+#: (BLWGN) keep the exact per-trial Cholesky (:func:`~linkacq.noise.sample_window_means`).
+#: Its cost, n³/3 flops and n² closed-form lags, does not grow with the trial's time span, the lattice
 #: sampler's does (σ_uc × 4: M1 BLWGN at 60 windows 0.9× by Cholesky, 3.9× by the lattice);
 #: up to 28 windows the Cholesky is also as fast, at 36–60 windows 1.5–4× slower (1,000 rows,
 #: M1 geometry, loaded machine) but still > 2,500 trials/s.
@@ -54,24 +56,6 @@ PATHS = ("auto", "sampler", "cholesky")
 #: Trial rows × windows drawn at once (bounds the working set: ~2 MB per temporary).
 _CHUNK_ELEMENTS = 1 << 18
 _CHOLESKY_ELEMENTS = 1 << 21
-
-
-def _e1(y: np.ndarray) -> np.ndarray:
-    """``E(y) = e^{−y} − 1 + y`` (accurate for all y >= 0: series below 0.1)."""
-    small = y < 0.1
-    ys = np.where(small, y, 0.0)
-    series = ys * ys * (0.5 - ys * (1 / 6 - ys * (1 / 24 - ys * (1 / 120 - ys * (1 / 720 - ys / 5040)))))
-    return np.where(small, series, y + np.expm1(-np.where(small, 1.0, y)))
-
-
-def _window(value: Any) -> float:
-    try:
-        w = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"window = {value!r} is not a number: must be > 0 s") from None
-    if not (math.isfinite(w) and w > 0.0):
-        raise ValueError(f"window = {w:g} s is out of range: must be > 0 s and finite")
-    return w
 
 
 def _f3(y: np.ndarray) -> np.ndarray:
@@ -86,7 +70,7 @@ def _f3(y: np.ndarray) -> np.ndarray:
         series = (series + (-1) ** n * (4.0 - 2.0 ** n) / math.factorial(n)) * ys
     series *= ys * ys
     yl = np.where(small, 1.0, y)
-    direct = 4.0 * _e1(yl) - _e1(2.0 * yl)
+    direct = 4.0 * exp_residual(yl) - exp_residual(2.0 * yl)
     return np.where(small, series, direct)
 
 
@@ -205,10 +189,10 @@ class LimSampler:
     """
 
     def __init__(self, spectrum: Spectrum, window: float) -> None:
-        self.window = _window(window)
+        self.window = positive("window", window, "s")
         self.ou: List[Tuple[float, float]] = []
         band: List[Spectrum] = []
-        for c in noise.spectrum_components(spectrum):
+        for c in spectrum_components(spectrum):
             if float(c.variance()) == 0.0:
                 continue
             if isinstance(c, Lorentzian):
@@ -226,7 +210,7 @@ class LimSampler:
         self._band_closed = bool(band) and all(isinstance(c, BLWGN) for c in band)
         self._lattice_used = False
         if band:
-            self.band = noise.JitterSampler(window_mean_spectrum(SumSpectrum(band), self.window))
+            self.band = JitterSampler(window_mean_spectrum(SumSpectrum(band), self.window))
 
     def cholesky(self, n: float, path: str = "auto") -> bool:
         """Whether rows of ``n`` windows draw the band-limited part by the exact per-trial
@@ -270,7 +254,7 @@ class LimSampler:
             res = out[r0:r0 + rows]
             if self.band is not None and self.cholesky(s.shape[1], path):
                 step = max(1, _CHOLESKY_ELEMENTS // (s.shape[1] ** 2))   # ≈ 16 MB per matrix
-                res += np.concatenate([noise.sample_window_means(
+                res += np.concatenate([sample_window_means(
                     SumSpectrum(self._band_parts), self.window, blk[i:i + step], rng)
                     for i in range(0, blk.shape[0], step)])
             elif self.band is not None:
