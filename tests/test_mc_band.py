@@ -9,7 +9,8 @@ import pytest
 
 from linkacq import mc
 from linkacq.mc import plan as mc_plan
-from linkacq import noise, reference
+from linkacq import reference
+from linkacq.noise import sampler as noise_sampler
 from linkacq.scenario import Scenario
 from linkacq.spectra import lattice
 
@@ -63,7 +64,7 @@ def test_fft_lags_and_split_agree_with_the_old_path(monkeypatch):
     new = mc.run(sc, n, 21, executor="serial")
     mc_plan.plan_cache.cache_clear()
     monkeypatch.setattr(lattice, "FFT_MAX", 0)              # -> the spectrum's Filon sum
-    monkeypatch.setattr(noise, "split_low_jump", lambda c: None)
+    monkeypatch.setattr(noise_sampler, "split_low_jump", lambda c: None)
     js = mc.plan_for(sc).sampler
     assert js.lag_table.methods == ["filon"] and not js.slow_parts
     old = mc.run(sc, n, 22, executor="serial")
