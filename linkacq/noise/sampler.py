@@ -72,7 +72,8 @@ are sampled independently and summed, which is exact for a sum of independent pr
   ``n_ph = Δ/dt_hint`` distinct lattice offsets: their kernel weights are evaluated once per
   phase and row (polyphase table) and applied as a batched matrix product over the lattice
   steps actually touched; it equals the per-sample kernel to round-off (time offsets within
-  1e-10 Δ of the grid, see the tests), so the error bounds below are unchanged.
+  1e-10 Δ of the grid, see the tests), so the error bounds above are unchanged
+  (:mod:`linkacq.noise.interpolation`).
 * Other components with infinite bandwidth cannot be sampled exactly: ``ValueError``.
 """
 
@@ -103,7 +104,7 @@ __all__ = ["JitterSampler", "SLOW_EMBEDDING_FACTOR", "bucket", "bucket_array"]
 
 
 # --------------------------------------------------------------------------------------------
-# exact sampler
+# lattice sizes
 # --------------------------------------------------------------------------------------------
 def _even_fast_len(m: int) -> int:
     """Smallest even FFT-friendly length ``>= m``."""
