@@ -473,7 +473,13 @@ class MCSession:
             return
         if exc is not None:
             with self._lock:
-                msg = f"Monte Carlo batch failed: {type(exc).__name__}: {exc}"
+                # a refusal by the cost model (or a scenario check) is a message for the user,
+                # not a crash: no exception class name in front of it
+                from linkacq.cost.limits import CostError
+                from linkacq.scenario import ScenarioError
+
+                msg = (f"Monte Carlo not run: {exc}" if isinstance(exc, (CostError, ScenarioError))
+                       else f"Monte Carlo batch failed: {type(exc).__name__}: {exc}")
                 if msg not in self.errors:
                     self.errors.append(msg)
             self._notify()

@@ -147,3 +147,19 @@ def test_workers_are_warm_when_another_pool_started_the_fork_server():
     assert out.returncode == 0, out.stderr
     loaded = json.loads(out.stdout.strip().splitlines()[-1])
     assert loaded == {n: True for n in names}
+
+
+def test_a_refused_batch_reads_as_the_cost_models_message(monkeypatch):
+    """A batch the cost model refuses (here: a work limit far below one block of M1) reaches the
+    session as "Monte Carlo not run: <the message>", without an exception class name."""
+    monkeypatch.setenv("LINKACQ_MAX_WORK", "1000")  # the pool's workers inherit it
+    sched = scheduler.Scheduler(max_workers=1, run="linkacq.mc:run")
+    try:
+        s = sched.open_session(None)
+        s.start([(math.nan, Scenario().to_spec())], 1000, seed=1, max_batches=1)
+        wait_until(lambda: s.errors, timeout=120)
+    finally:
+        sched.shutdown()
+    (msg,) = s.errors
+    assert msg.startswith("Monte Carlo not run: ") and "LINKACQ_MAX_WORK" in msg, msg
+    assert "CostError" not in msg and "Traceback" not in msg
