@@ -149,17 +149,19 @@ def test_workers_are_warm_when_another_pool_started_the_fork_server():
     assert loaded == {n: True for n in names}
 
 
-def test_a_refused_batch_reads_as_the_cost_models_message(monkeypatch):
-    """A batch the cost model refuses (here: a work limit far below one block of M1) reaches the
-    session as "Monte Carlo not run: <the message>", without an exception class name."""
-    monkeypatch.setenv("LINKACQ_MAX_WORK", "1000")  # the pool's workers inherit it
+def test_a_refused_batch_reads_as_the_cost_models_message():
+    """A batch the cost model refuses (T_int = 0.1 ms: 40,000 windows per passage, ~35 GB of
+    arrays for one block) reaches the session as "Monte Carlo not run: <the message>", without
+    an exception class name.  (The default limits: the pool's fork server may predate any
+    environment a test sets.)"""
     sched = scheduler.Scheduler(max_workers=1, run="linkacq.mc:run")
     try:
         s = sched.open_session(None)
-        s.start([(math.nan, Scenario().to_spec())], 1000, seed=1, max_batches=1)
+        s.start([(math.nan, Scenario(integration_time=1e-4).to_spec())], 1000, seed=1,
+                max_batches=1)
         wait_until(lambda: s.errors, timeout=120)
     finally:
         sched.shutdown()
     (msg,) = s.errors
-    assert msg.startswith("Monte Carlo not run: ") and "LINKACQ_MAX_WORK" in msg, msg
+    assert msg.startswith("Monte Carlo not run: ") and "windows per passage" in msg, msg
     assert "CostError" not in msg and "Traceback" not in msg
