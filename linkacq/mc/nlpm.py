@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import detection
-from .passages import jitter, relative, theta_at, theta_near, valid_first
+from .passages import jitter, relative, theta_at, theta_near, valid_first, window_range
 from .plan import Plan, by_buckets, ladder
 
 __all__ = ["lattice_index", "nlpm_bucket", "nlpm_screened", "screen_tracks", "screened_energies",
@@ -121,16 +121,11 @@ def nlpm_screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     n_t, kh = scr["n_t"], js.half_width
     hit = np.zeros(b, bool)
     t_first = np.full(b, np.inf)
-    tr, tk = np.nonzero(valid)                       # the tracks with windows, trial-major
+    # the tracks with windows (trial-major) and each trial's window index range
+    w_min, w_max, tr, tk = window_range(valid, i_lo, i_hi)
     if tr.size == 0:
         return hit, np.where(hit, t_first, np.nan)
     lo_w, hi_w = i_lo[tr, tk], i_hi[tr, tk]           # window index range of each track
-    w_min = np.full(b, np.iinfo(np.int64).max)
-    np.minimum.at(w_min, tr, lo_w)
-    w_max = np.full(b, -1)
-    np.maximum.at(w_max, tr, hi_w)
-    w_min = np.where(w_max >= 0, w_min, 0)
-    w_max = np.maximum(w_max, w_min)
     # each trial's lattice is aligned with its windows (the process is stationary): lattice
     # point k at origin + kΔ, window w starts on lattice point (w − w_min) n_t + K − 1
     origin = t0 + (w_min * n_t - kh + 1) * js.step

@@ -35,7 +35,7 @@ import numpy as np
 
 from .. import detection
 from .nlpm import lattice_index
-from .passages import relative, theta_near
+from .passages import relative, segment_distance, theta_near, window_range
 from .plan import SCREEN_NODE_PROB, screen_margin
 
 #: Trials per chunk (bounds the per-window arrays: M2 at RMS R_d keeps ~1,000 per trial).
@@ -128,16 +128,6 @@ def screened(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     return hit, t_first
 
 
-def _segment_distance(ax, ay, bx, by):
-    qx, qy = bx - ax, by - ay
-    qq = qx * qx + qy * qy
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.clip(-(ax * qx + ay * qy) / qq, 0.0, 1.0)
-    u = np.where(qq > 0, u, 0.0)
-    cx, cy = ax + u * qx, ay + u * qy
-    return np.sqrt(cx * cx + cy * cy)
-
-
 def _chunk(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     js = plan.sampler
     sp = plan.spiral
@@ -149,16 +139,10 @@ def _chunk(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     rho, table = info["margin"], info["table"]
     b = valid.shape[0]
     t_best = np.full(b, np.inf)
-    tr, tk = np.nonzero(valid)
+    w_min, w_max, tr, tk = window_range(valid, i_lo, i_hi)
     if tr.size == 0:
         return np.zeros(b, bool), np.full(b, np.nan)
     lo_w, hi_w = i_lo[tr, tk], i_hi[tr, tk]
-    w_min = np.full(b, np.iinfo(np.int64).max)
-    np.minimum.at(w_min, tr, lo_w)
-    w_max = np.full(b, -1)
-    np.maximum.at(w_max, tr, hi_w)
-    w_min = np.where(w_max >= 0, w_min, 0)
-    w_max = np.maximum(w_max, w_min)
     origin = t0 + w_min * t_int - (kh - 1) * step
     n_lat = np.ceil((w_max - w_min + 1) * t_int / step).astype(np.int64) + 2 * kh + 1
     y_r, st, plane = js.lattice_flat(n_lat, rng)
@@ -194,7 +178,7 @@ def _chunk(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     mu = np.maximum(ma, mb) * (th1 - th0) + (step * step / 8.0) * sp.speed ** 2 * kappa + rho
     mu[(tj < 0.0) | (tj1 > plan.t_end)] = np.inf        # the engine clamps θ there: no bound
     screen = plan.options.nlpm_screen     # False: every window exact (same stream; tests)
-    cand = np.flatnonzero((_segment_distance(ax, ay, bx, by) - mu <= plan.reach) | (not screen))
+    cand = np.flatnonzero((segment_distance(ax, ay, bx, by) - mu <= plan.reach) | (not screen))
 
     # 2. windows overlapping the candidate intervals, one (interval, window) pair each
     ti, rows, tj, tj1 = ti[cand], rows[cand], tj[cand], tj1[cand]
@@ -212,7 +196,7 @@ def _chunk(plan, p0, vel, t0, i_lo, i_hi, valid, rng):
     ex, ey = bx[pi] - ax[pi], by[pi] - ay[pi]
     cax, cay = ax[pi] + ua * ex, ay[pi] + ua * ey
     cbx, cby = ax[pi] + ub * ex, ay[pi] + ub * ey
-    dmin_p = _segment_distance(cax, cay, cbx, cby) - mu[pi]
+    dmin_p = segment_distance(cax, cay, cbx, cby) - mu[pi]
     dmax_p = np.sqrt(np.maximum(cax * cax + cay * cay, cbx * cbx + cby * cby)) + mu[pi]
     parts_needed = 1 + ((ta < tj[pi]) | (tb > tj1[pi]))  # straddles a lattice point: two parts
     n_w = int(np.max(hi_w)) + 2 if hi_w.size else 1

@@ -37,7 +37,7 @@ import numpy as np
 
 from .. import detection
 from .hsm import ou_blocks, ou_bridge_constants, spiral_rates
-from .passages import theta_at, theta_near
+from .passages import segment_distance, theta_at, theta_near
 
 #: Bridge bound of an interval (see `interval_bounds`): exceeded with probability
 #: <= 2 dof exp(−2 z²) (z = 4: 5e-14 for 2 dof) per interval used.
@@ -118,13 +118,7 @@ def interval_bounds(plan, br, level, th_a, ax, ay, bx, by, yra, yta, yrb, ytb):
     curv = nom + 2.0 * omega * (omega * np.maximum(ja, jb) + dj / h)
     delta = (h * h / 8.0) * curv + br.mean_dev[level] * (ja + jb) + \
         math.sqrt(plan.dof) * br.fluct[level]
-    qx, qy = bx - ax, by - ay
-    qq = qx * qx + qy * qy
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.clip(-(ax * qx + ay * qy) / qq, 0.0, 1.0)
-    u = np.where(qq > 0, u, 0.0)
-    cx, cy = ax + u * qx, ay + u * qy
-    seg = np.sqrt(cx * cx + cy * cy)
+    seg = segment_distance(ax, ay, bx, by)
     far = np.sqrt(np.maximum(ax * ax + ay * ay, bx * bx + by * by))
     return np.maximum(seg - delta, 0.0), far + delta
 

@@ -197,3 +197,27 @@ def closest_approach(plan, theta, p0, vel):
     sy = (py0 + vy * t) - a * th * s
     x = np.hypot(sx, sy) * np.where(sx * c + sy * s >= 0, 1.0, -1.0)
     return th, t, x
+
+
+def segment_distance(ax, ay, bx, by):
+    """Distance [µrad] from the origin (the target) to the segment from (ax, ay) to (bx, by)."""
+    qx, qy = bx - ax, by - ay
+    qq = qx * qx + qy * qy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.clip(-(ax * qx + ay * qy) / qq, 0.0, 1.0)
+    u = np.where(qq > 0, u, 0.0)
+    cx, cy = ax + u * qx, ay + u * qy
+    return np.sqrt(cx * cx + cy * cy)
+
+
+def window_range(valid, i_lo, i_hi):
+    """Per trial, the first and last window index over its valid tracks (0, 0 without any):
+    ``(w_min, w_max, tr, tk)`` with ``tr, tk`` the valid (trial, track) pairs, trial-major."""
+    b = valid.shape[0]
+    tr, tk = np.nonzero(valid)
+    w_min = np.full(b, np.iinfo(np.int64).max)
+    np.minimum.at(w_min, tr, i_lo[tr, tk])
+    w_max = np.full(b, -1)
+    np.maximum.at(w_max, tr, i_hi[tr, tk])
+    w_min = np.where(w_max >= 0, w_min, 0)
+    return w_min, np.maximum(w_max, w_min), tr, tk
