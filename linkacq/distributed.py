@@ -36,7 +36,7 @@ from collections import deque
 from typing import Callable, Iterable, Iterator
 
 from . import runtime
-from .runtime import make_executor
+from .runtime import Managed, make_executor
 
 __all__ = ["DaskExecutor", "DEFAULT_CONNECT_TIMEOUT_S", "connect", "local_cluster",
            "make_executor", "parse_spec"]
@@ -97,17 +97,7 @@ def _environment() -> dict:
     return {"linkacq": __version__, "numpy": numpy.__version__}
 
 
-class _Managed:
-    """Context-manager protocol on top of ``close()``."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
-class DaskExecutor(_Managed):
+class DaskExecutor(Managed):
     """Runs Monte Carlo blocks on a Dask cluster; results in block order.
 
     Parameters

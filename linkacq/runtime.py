@@ -44,7 +44,7 @@ import numpy as np
 import threadpoolctl
 
 __all__ = [
-    "BLAS_THREAD_VARS", "BLOCK_TRIALS", "ENTROPY", "FuturesExecutor", "MALLOC_VARS",
+    "BLAS_THREAD_VARS", "BLOCK_TRIALS", "ENTROPY", "FuturesExecutor", "MALLOC_VARS", "Managed",
     "PARENT_POLL_S", "ProcessExecutor", "SPAWN", "SerialExecutor", "block_rng", "check_run_args",
     "check_workers", "derived_seed", "deterministic_blas", "generator", "is_cancelled",
     "make_executor", "one_blas_thread", "pool_context", "process_pool", "resolve_executor",
@@ -303,7 +303,7 @@ def process_pool(workers: int, *, initializer: Callable | None = None, initargs:
 # ---------------------------------------------------------------------------------------------
 # executors: map blocks -> results, in block order, lazily
 # ---------------------------------------------------------------------------------------------
-class _Managed:
+class Managed:
     """Context-manager protocol on top of ``close()``."""
 
     def __enter__(self):
@@ -313,7 +313,7 @@ class _Managed:
         self.close()
 
 
-class SerialExecutor(_Managed):
+class SerialExecutor(Managed):
     """Runs blocks one after another in this process."""
 
     spec = "serial"
@@ -327,7 +327,7 @@ class SerialExecutor(_Managed):
         pass
 
 
-class FuturesExecutor(_Managed):
+class FuturesExecutor(Managed):
     """Runs blocks on anything with ``submit(fn, *args) -> future`` (``future.result()``).
 
     That covers :class:`concurrent.futures.Executor` and ``dask.distributed.Client`` alike.
